@@ -1,0 +1,142 @@
+"""Minimum-jerk kernels and the online planner block (MODEL_SPEC §6.4)."""
+import numpy as np
+import pytest
+
+from walker import minjerk
+from walker.params import N_JOINTS
+from walker.supraspinal import ACCEL_LIMIT, MinimumJerkPlanner
+
+
+def test_quintic_meets_all_six_boundary_conditions():
+    rng = np.random.default_rng(1)
+    x0, v0, a0, xT, vT, aT = rng.normal(size=(6, 8))
+    T = 0.37
+    a3, a4, a5 = minjerk.coefficients(x0, v0, a0, xT, vT, aT, T)
+    x, v, a, _ = minjerk.evaluate(x0, v0, a0, a3, a4, a5, np.array([0.0, T]))
+    np.testing.assert_allclose(x[0], x0, atol=1e-12)
+    np.testing.assert_allclose(v[0], v0, atol=1e-12)
+    np.testing.assert_allclose(a[0], a0, atol=1e-12)
+    np.testing.assert_allclose(x[1], xT, atol=1e-10)
+    np.testing.assert_allclose(v[1], vT, atol=1e-10)
+    np.testing.assert_allclose(a[1], aT, atol=1e-9)
+
+
+def test_quintic_equals_the_pseudo_inverse_solution_of_the_model():
+    """MODEL_SPEC §6.4: the model solves [[T³,T⁴,T⁵],[3T²,4T³,5T⁴],[6T,12T²,20T³]] a = Δ."""
+    x0, v0, a0, xT, vT, aT, T = 0.2, -1.0, 3.0, 1.1, 20.0, 100.0, 0.21
+    d = np.array([xT - x0 - v0 * T - 0.5 * a0 * T**2, vT - v0 - a0 * T, aT - a0])
+    M = np.array([[T**3, T**4, T**5], [3 * T**2, 4 * T**3, 5 * T**4], [6 * T, 12 * T**2, 20 * T**3]])
+    expected = np.linalg.pinv(M) @ d
+    got = np.array(minjerk.coefficients(np.array([x0]), np.array([v0]), np.array([a0]), np.array([xT]), np.array([vT]), np.array([aT]), T))[:, 0]
+    np.testing.assert_allclose(got, expected, rtol=1e-9)
+
+
+def test_rest_to_rest_profile_is_the_classic_minimum_jerk():
+    """x(τ) = x0 + (xT − x0)(10τ³ − 15τ⁴ + 6τ⁵) (Flash & Hogan 1985)."""
+    t = np.linspace(0, 0.5, 11)
+    x, v, _ = minjerk.trajectory([0.0], [2.0], 0.5, t)
+    tau = t / 0.5
+    np.testing.assert_allclose(x[:, 0], 2.0 * (10 * tau**3 - 15 * tau**4 + 6 * tau**5), atol=1e-12)
+    assert v[0, 0] == pytest.approx(0) and v[-1, 0] == pytest.approx(0, abs=1e-12)
+    assert v[5, 0] == pytest.approx(1.875 * 2.0 / 0.5)  # peak velocity 15/8 · Δx/T
+
+
+def _update(system, ctx):
+    """Apply one periodic discrete update in place."""
+    ctx.get_mutable_discrete_state().SetFrom(system.EvalUniquePeriodicDiscreteUpdate(ctx))
+
+
+def _run_planner_on_double_integrator(T=0.5, h=1e-3, target=1.0, x0=0.0):
+    """Close the planner around a perfect joint (q̈ = desired acceleration)."""
+    planner = MinimumJerkPlanner(period=h)
+    ctx = planner.CreateDefaultContext()
+    q = np.full(N_JOINTS, x0)
+    qd = np.zeros(N_JOINTS)
+    qdd = np.zeros(N_JOINTS)
+    tgt = np.zeros(3 * N_JOINTS)
+    tgt[:N_JOINTS] = target
+    planner.GetInputPort("target").FixValue(ctx, tgt)
+    planner.GetInputPort("phase").FixValue(ctx, [0.0, T])
+    planner.GetInputPort("swing_mask").FixValue(ctx, np.ones(N_JOINTS))
+    traj = []
+    n = int(round(T / h))
+    for k in range(n):
+        planner.GetInputPort("joint_state").FixValue(ctx, np.concatenate([q, qd]))
+        planner.GetInputPort("joint_acceleration").FixValue(ctx, qdd)
+        a = planner.GetOutputPort("desired_acceleration").Eval(ctx).copy()
+        # plant: exact integration of a held acceleration over one period
+        q = q + qd * h + 0.5 * a * h * h
+        qd = qd + a * h
+        qdd = a
+        traj.append(q[0])
+        _update(planner, ctx)
+        ctx.SetTime((k + 1) * h)
+    return np.array(traj), planner, ctx
+
+
+def test_planner_drives_a_perfect_joint_along_the_minimum_jerk_path_to_the_target():
+    T, h = 0.5, 1e-3
+    traj, _, _ = _run_planner_on_double_integrator(T, h)
+    t = (np.arange(len(traj)) + 1) * h
+    x_plan, _, _ = minjerk.trajectory([0.0], [1.0], T, t)
+    # reaches the target within 1 % of the movement amplitude...
+    assert abs(traj[-1] - 1.0) < 0.01
+    # ...along the nominal minimum-jerk path (one-period lag of the discrete loop allowed)
+    assert np.max(np.abs(traj - x_plan[:, 0])) < 0.02
+
+
+def test_planner_output_is_masked_and_zero_after_the_phase_expires():
+    traj, planner, ctx = _run_planner_on_double_integrator(T=0.1)
+    # after T the timer has expired: commanded acceleration is zero
+    _update(planner, ctx)
+    np.testing.assert_array_equal(planner.GetOutputPort("desired_acceleration").Eval(ctx), np.zeros(N_JOINTS))
+    planner2 = MinimumJerkPlanner()
+    c2 = planner2.CreateDefaultContext()
+    tgt = np.zeros(24)
+    tgt[:8] = 1.0
+    for name, v in (("joint_state", np.zeros(16)), ("joint_acceleration", np.zeros(8)), ("target", tgt), ("phase", [3.0, 0.5])):
+        planner2.GetInputPort(name).FixValue(c2, v)
+    mask = np.array([1, 1, 1, 1, 0, 0, 0, 0.0])
+    planner2.GetInputPort("swing_mask").FixValue(c2, mask)
+    _update(planner2, c2)
+    a = planner2.GetOutputPort("desired_acceleration").Eval(c2)
+    assert np.all(a[:4] > 0) and np.all(a[4:] == 0)
+    # first update of a phase: a = h · 6 a3 with a3 = 10 Δ0 / T³
+    assert a[0] == pytest.approx(1e-3 * 6 * 10 * 1.0 / 0.5**3)
+
+
+def test_planner_saturates_at_2000():
+    planner = MinimumJerkPlanner()
+    ctx = planner.CreateDefaultContext()
+    tgt = np.zeros(24)
+    tgt[:8] = 1e6
+    for name, v in (("joint_state", np.zeros(16)), ("joint_acceleration", np.zeros(8)), ("target", tgt), ("phase", [0.0, 0.5]),
+                    ("swing_mask", np.ones(8))):
+        planner.GetInputPort(name).FixValue(ctx, v)
+    _update(planner, ctx)
+    np.testing.assert_array_equal(planner.GetOutputPort("desired_acceleration").Eval(ctx), np.full(8, ACCEL_LIMIT))
+
+
+def test_planner_freezes_below_30_ms_and_resets_on_a_new_phase():
+    h = 1e-3
+    s = np.zeros(minjerk.STATE_SIZE)
+    s[minjerk.I_PHASE] = 0
+    s[minjerk.I_TE] = 0.475  # T = 0.025 < 0.03 → frozen coefficients
+    s[minjerk.I_A3], s[minjerk.I_A4], s[minjerk.I_A5] = 1.0, 2.0, 3.0
+    z = np.zeros(8)
+    nxt = minjerk.planner_update(s, z, z, z, z + 5, z, z, 0.0, 0.5, h, 0.03)
+    tp = 0.03 - 0.025
+    j = 6 * 1.0 + 24 * 2.0 * tp + 60 * 3.0 * tp**2
+    np.testing.assert_allclose(nxt[minjerk.I_ACC], h * j)
+    np.testing.assert_allclose(nxt[minjerk.I_A3], 1.0)  # not re-planned
+    s[minjerk.I_ACC] = 7.0
+    new = minjerk.planner_update(s, z, z, z, z, z, z, 1.0, 0.5, h, 0.03)
+    assert new[minjerk.I_PHASE] == 1.0 and new[minjerk.I_TE] == pytest.approx(h)
+    np.testing.assert_allclose(new[minjerk.I_ACC], 0.0)  # target = state → zero jerk after the reset
+
+
+def test_planner_output_has_no_direct_feedthrough():
+    planner = MinimumJerkPlanner()
+    out = planner.GetOutputPort("desired_acceleration").get_index()
+    for i in range(planner.num_input_ports()):
+        assert not planner.HasDirectFeedthrough(i, out)

@@ -1,0 +1,77 @@
+"""Spinal layer (MODEL_SPEC §4–5).
+
+* :class:`StretchReflex` — the generic stretch reflex of the swing leg (§5, paper eq. 16),
+  evaluated for all 22 muscles at all times.
+"""
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from .filters import lowpass_coefficient
+from .params import N_MUSCLES, muscle_constants, raw
+
+_CLIP = raw()["muscles"]["shared"]["swing_stim_clip"]
+#: stretch-reflex output limits (§5)
+S_SW_MIN, S_SW_MAX = float(_CLIP[0]), float(_CLIP[1])
+#: time constant of the four reflex filters [s] (§5; the paper's Δt_u = Δt_u̇ = Δt_l = Δt_v)
+REFLEX_FILTER_TAU = float(raw()["control"]["delays_s"]["short"])
+
+
+class StretchReflex(LeafSystem):
+    """Generic stretch reflex with descending modulation (MODEL_SPEC §5).
+
+    .. math::
+
+        S_{sw} = \\mathrm{clip}\\big(K_l(\\hat u + \\hat l_{ce}) + K_v(\\hat{\\dot u} + \\hat v_{ce}) - h,\\;0.001,\\;1\\big)
+
+    with ``û = LPF(u)``, ``u̇̂ = DER(u)``, ``l̂ = LPF(l_ce)``, ``v̂ = LPF(v_ce)``, all
+    first-order with τ = 2.5 ms (exact discretisation, :mod:`walker.filters`);
+    K_l = 5 1/m, K_v = 0.03 s/m, h = 0.65; l_ce in metres (not normalised, §8 item 19).
+
+    Inputs ``descending_command`` (u, 22, m), ``fiber_length`` (l_ce, 22, m),
+    ``fiber_velocity`` (v_ce, 22, m/s). Output ``stimulation`` (22): direct
+    feedthrough from ``descending_command`` only (through the derivative filter).
+    Discrete state (88): [LPF u, DER-u state, LPF l_ce, LPF v_ce].
+    """
+
+    def __init__(self, period: float = 1e-3, tau: float = REFLEX_FILTER_TAU):
+        super().__init__()
+        self.period, self.tau = float(period), float(tau)
+        self._a = lowpass_coefficient(tau, period)
+        mc = muscle_constants()
+        self._Kl, self._Kv, self._h = mc.K_l, mc.K_v, mc.h
+        n = N_MUSCLES
+        self.descending_command_port = self.DeclareVectorInputPort("descending_command", n)
+        self.fiber_length_port = self.DeclareVectorInputPort("fiber_length", n)
+        self.fiber_velocity_port = self.DeclareVectorInputPort("fiber_velocity", n)
+        self._state_index = self.DeclareDiscreteState(4 * n)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._DoUpdate)
+        self.stimulation_port = self.DeclareVectorOutputPort(
+            "stimulation", n, self._CalcStimulation,
+            prerequisites_of_calc={self.xd_ticket(), self.descending_command_port.ticket()},
+        )
+
+    def set_initial_state(self, context, u0, l_ce0, v_ce0, udot_state0=0.0):
+        """Filter states at t = 0: LPFs at the given values, DER state (default 0, as built)."""
+        n = N_MUSCLES
+        x = np.empty(4 * n)
+        x[:n], x[n : 2 * n], x[2 * n : 3 * n], x[3 * n :] = u0, udot_state0, l_ce0, v_ce0
+        context.SetDiscreteState(self._state_index, x)
+
+    def stimulation(self, x, u) -> np.ndarray:
+        """Output law for filter state ``x`` (88) and current command ``u`` (22)."""
+        n = N_MUSCLES
+        udot = (u - x[n : 2 * n]) / self.tau
+        s = self._Kl * (x[:n] + x[2 * n : 3 * n]) + self._Kv * (udot + x[3 * n :]) - self._h
+        return np.clip(s, S_SW_MIN, S_SW_MAX)
+
+    def _CalcStimulation(self, context, output):
+        x = context.get_discrete_state(self._state_index).get_value()
+        output.SetFromVector(self.stimulation(x, self.descending_command_port.Eval(context)))
+
+    def _DoUpdate(self, context, discrete_state):
+        u = self.descending_command_port.Eval(context)
+        inp = np.concatenate([u, u, self.fiber_length_port.Eval(context), self.fiber_velocity_port.Eval(context)])
+        x = context.get_discrete_state(self._state_index).get_value()
+        discrete_state.get_mutable_vector(self._state_index).SetFromVector(self._a * x + (1.0 - self._a) * inp)

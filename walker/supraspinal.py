@@ -1,0 +1,269 @@
+"""Supraspinal layer: movement planning and the internal model (MODEL_SPEC §6.4–6.7).
+
+Blocks (each a Drake ``LeafSystem``, mirroring the Simulink subsystems of §1.1):
+
+* :class:`MinimumJerkPlanner`  — "Minimal Jerk" (§6.4): online re-planned quintic,
+  desired joint accelerations of the swing leg;
+* :class:`InverseDynamics`     — "Inverse Dynamics" (§6.5): joint torques for the
+  desired accelerations on a separate controller plant parsed from the same SDF;
+* :class:`ForceDistribution`   — "torques --> forces" (§6.6): iterative positive
+  pseudo-inverse of the moment-arm matrix (as built: 6 applications; the paper's 7
+  and non-negative least squares are options);
+* :class:`InverseMuscleModel`  — "Inversion of Muscle Model" + "Stretch Reflex
+  Inversion" (§6.7): stimulation S̃ and descending command u.
+
+:func:`add_internal_model` wires the last three into a builder.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.multibody.math import SpatialVelocity
+from pydrake.multibody.tree import MultibodyForces
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from . import minjerk
+from .params import N_JOINTS, N_JOINTS_LEG, N_MUSCLES, N_MUSCLES_LEG, muscle_constants, raw
+
+_PLANNER = raw()["control"]["planner"]
+#: |desired acceleration| saturation [rad/s²] (§6.4)
+ACCEL_LIMIT = float(_PLANNER["accel_saturation_rad_s2"])
+#: the planner stops re-planning below this remaining time [s] (§6.4, "timelimit")
+FREEZE_BELOW = float(_PLANNER["minimum_jerk_freeze_below_s"])
+
+
+class MinimumJerkPlanner(LeafSystem):
+    """Online minimum-jerk planner for the 8 leg joints (MODEL_SPEC §6.4, paper eqs. 3–9).
+
+    At every period ``h`` it re-plans a quintic from the measured, undelayed joint
+    state ``(q, q̇, q̈)`` to the target ``(θ̃, θ̃̇, θ̃̈)`` in the remaining phase time
+    ``T = T_tot − t_e`` and integrates the plan's initial jerk ``6 a_3`` into the
+    desired acceleration (forward Euler, the integral of eq. 9). Below
+    ``T = 0.03 s`` the last coefficients are frozen (see :mod:`walker.minjerk`).
+    A new phase id resets the integrators and the phase timer.
+
+    Output ``desired_acceleration`` (8, rad/s²) =
+    ``clip(∫j, ±2000) · swing_mask · [t_e < T_tot]`` — zero for joints that are not
+    planned (the stance leg) and once the phase has expired (as built for late swing).
+    It is a state output (no direct feedthrough).
+
+    Inputs: ``joint_state`` (16: q, q̇), ``joint_acceleration`` (8: q̈),
+    ``target`` (24: angles, velocities, accelerations), ``phase`` (2: id, duration
+    T_tot [s]), ``swing_mask`` (8: 1 = joint is planned).
+    """
+
+    def __init__(self, period: float = 1e-3):
+        super().__init__()
+        self.period = float(period)
+        self.joint_state_port = self.DeclareVectorInputPort("joint_state", 2 * N_JOINTS)
+        self.joint_acceleration_port = self.DeclareVectorInputPort("joint_acceleration", N_JOINTS)
+        self.target_port = self.DeclareVectorInputPort("target", 3 * N_JOINTS)
+        self.phase_port = self.DeclareVectorInputPort("phase", 2)
+        self.swing_mask_port = self.DeclareVectorInputPort("swing_mask", N_JOINTS)
+        init = np.zeros(minjerk.STATE_SIZE)
+        init[minjerk.I_PHASE] = -1.0  # forces a reset at the first update
+        self._plan_index = self.DeclareDiscreteState(init)
+        self._out_index = self.DeclareDiscreteState(N_JOINTS)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._DoUpdate)
+        self.desired_acceleration_port = self.DeclareStateOutputPort("desired_acceleration", self._out_index)
+
+    def _DoUpdate(self, context, discrete_state):
+        x = self.joint_state_port.Eval(context)
+        qdd = self.joint_acceleration_port.Eval(context)
+        tgt = self.target_port.Eval(context)
+        phase_id, duration = self.phase_port.Eval(context)
+        mask = self.swing_mask_port.Eval(context)
+        s = context.get_discrete_state(self._plan_index).get_value()
+        n = N_JOINTS
+        s_next = minjerk.planner_update(
+            s, x[:n], x[n:], qdd, tgt[:n], tgt[n : 2 * n], tgt[2 * n :],
+            float(phase_id), float(duration), self.period, FREEZE_BELOW,
+        )
+        discrete_state.get_mutable_vector(self._plan_index).SetFromVector(s_next)
+        live = 1.0 if s_next[minjerk.I_TE] < duration - 1e-9 else 0.0
+        acc = np.clip(s_next[minjerk.I_ACC], -ACCEL_LIMIT, ACCEL_LIMIT) * mask * live
+        discrete_state.get_mutable_vector(self._out_index).SetFromVector(acc)
+
+
+class InverseDynamics(LeafSystem):
+    """Joint torques that realise the desired accelerations (MODEL_SPEC §6.5, paper eq. 11).
+
+    .. math:: \\tilde\\tau = M(\\hat q)\\,\\ddot{\\tilde q} + C(\\hat q, \\hat{\\dot q}) + G(\\hat q)
+
+    evaluated on ``controller_plant``, a separate floating-base plant parsed from the
+    same SDF, with the trunk (base) acceleration set to zero and no external forces
+    (the internal model knows nothing of ground contact). Gravity enters through
+    ``CalcForceElementsContribution`` (``CalcInverseDynamics`` alone omits it).
+
+    Inputs: ``joint_state`` (16: the *delayed* estimate q̂, q̂̇ — LPF 0.01 s as built),
+    ``base_state`` (12, model axes: trunk COM position, linear velocity, angular
+    velocity, intrinsic Euler X-Y-Z angles — the as-built world-sensor vector §2.10),
+    ``desired_acceleration`` (8). Output ``joint_torque`` (8, N·m, Geyer convention).
+
+    Deviation from the as-built internal model (§6.5, §8 item 8): the true angular
+    velocity is used (the RBT read ω as Euler rates) and the left hip roll is not
+    mirrored; the trunk-COM offset and the 1-kg base slider of the RBT cannot affect
+    the leg torques and are not reproduced.
+    """
+
+    def __init__(self, controller_plant, q_joint_index, v_joint_index, trunk_body, R_WM: RotationMatrix):
+        super().__init__()
+        self._plant = controller_plant
+        self._ctx = controller_plant.CreateDefaultContext()
+        self._qi = np.asarray(q_joint_index, int)
+        self._vi = np.asarray(v_joint_index, int)
+        self._trunk = trunk_body
+        self._R_WM = R_WM
+        self._forces = MultibodyForces(controller_plant)
+        self._vdot = np.zeros(controller_plant.num_velocities())
+        self.joint_state_port = self.DeclareVectorInputPort("joint_state", 2 * N_JOINTS)
+        self.base_state_port = self.DeclareVectorInputPort("base_state", 12)
+        self.desired_acceleration_port = self.DeclareVectorInputPort("desired_acceleration", N_JOINTS)
+        self.joint_torque_port = self.DeclareVectorOutputPort("joint_torque", N_JOINTS, self._CalcTorque)
+
+    def torque(self, q8, qd8, base12, qdd8) -> np.ndarray:
+        """Plain-function form of the block (same computation as the output port)."""
+        plant, ctx = self._plant, self._ctx
+        p, v, w, euler = base12[0:3], base12[3:6], base12[6:9], base12[9:12]
+        R_MB = RotationMatrix.MakeXRotation(euler[0]) @ RotationMatrix.MakeYRotation(euler[1]) @ RotationMatrix.MakeZRotation(euler[2])
+        R_WM = self._R_WM
+        plant.SetFreeBodyPose(ctx, self._trunk, RigidTransform(R_WM @ R_MB, R_WM @ p))
+        plant.SetFreeBodySpatialVelocity(self._trunk, SpatialVelocity(R_WM @ w, R_WM @ v), ctx)
+        qfull = plant.GetPositions(ctx)
+        qfull[self._qi] = q8
+        plant.SetPositions(ctx, qfull)
+        vfull = plant.GetVelocities(ctx)
+        vfull[self._vi] = qd8
+        plant.SetVelocities(ctx, vfull)
+        self._vdot[:] = 0.0
+        self._vdot[self._vi] = qdd8
+        plant.CalcForceElementsContribution(ctx, self._forces)
+        tau = plant.CalcInverseDynamics(ctx, self._vdot, self._forces)
+        return tau[self._vi]
+
+    def _CalcTorque(self, context, output):
+        x = self.joint_state_port.Eval(context)
+        output.SetFromVector(
+            self.torque(x[:N_JOINTS], x[N_JOINTS:], self.base_state_port.Eval(context), self.desired_acceleration_port.Eval(context))
+        )
+
+
+@njit(cache=True)
+def _leg_pinv(R):
+    """Moore–Penrose pseudo-inverse of a full-row-rank 4×11 block: Rᵀ (R Rᵀ)⁻¹."""
+    return R.T @ np.linalg.inv(R @ R.T)
+
+
+@njit(cache=True)
+def distribute_forces(tau8, R, iterations):
+    """Iterative positive pseudo-inverse (MODEL_SPEC §6.6), per leg.
+
+    ``F(1) = P τ``, ``F(k+1) = P (R min(F(k), 0))``, ``F̃ = Σ_k max(F(k), 0)`` for
+    k = 1..iterations (as built: 6; the paper: 7). ``R`` is the 8×22 torque matrix
+    (τ = R F); P its pseudo-inverse, computed per leg (R is block diagonal).
+    """
+    F = np.zeros(2 * N_MUSCLES_LEG)
+    for leg in range(2):
+        r0, c0 = leg * N_JOINTS_LEG, leg * N_MUSCLES_LEG
+        Rl = np.ascontiguousarray(R[r0 : r0 + N_JOINTS_LEG, c0 : c0 + N_MUSCLES_LEG])
+        P = _leg_pinv(Rl)
+        Fk = P @ np.ascontiguousarray(tau8[r0 : r0 + N_JOINTS_LEG])
+        total = np.zeros(N_MUSCLES_LEG)
+        for _ in range(iterations):
+            total += np.maximum(Fk, 0.0)
+            Fk = P @ (Rl @ np.minimum(Fk, 0.0))
+        F[c0 : c0 + N_MUSCLES_LEG] = total
+    return F
+
+
+def distribute_forces_nnls(tau8, R):
+    """Non-negative least squares ``min ||R F − τ||, F ≥ 0`` per leg (option, paper ref. 64)."""
+    from scipy.optimize import nnls
+
+    F = np.zeros(N_MUSCLES)
+    for leg in range(2):
+        rows = slice(leg * N_JOINTS_LEG, (leg + 1) * N_JOINTS_LEG)
+        cols = slice(leg * N_MUSCLES_LEG, (leg + 1) * N_MUSCLES_LEG)
+        F[cols], _ = nnls(R[rows, cols], tau8[rows])
+    return F
+
+
+FORCE_DISTRIBUTION_METHODS = {"as_built": 6, "paper": 7, "nnls": None}
+
+
+class ForceDistribution(LeafSystem):
+    """Muscle forces F̃ ≥ 0 that produce the desired joint torques (MODEL_SPEC §6.6, eq. 13).
+
+    ``method``: ``"as_built"`` (6 pseudo-inverse applications, the Simulink model),
+    ``"paper"`` (7, as the paper states), ``"nnls"`` (exact non-negative least squares).
+    Inputs ``joint_torque`` (8), ``moment_arms`` (176 = 8×22 row-major, τ = R F);
+    output ``muscle_force`` (22, N). Direct feedthrough, stateless.
+    """
+
+    def __init__(self, method: str = "as_built"):
+        super().__init__()
+        if method not in FORCE_DISTRIBUTION_METHODS:
+            raise ValueError(f"force distribution method {method!r} not in {sorted(FORCE_DISTRIBUTION_METHODS)}")
+        self.method = method
+        self._iterations = FORCE_DISTRIBUTION_METHODS[method]
+        self.joint_torque_port = self.DeclareVectorInputPort("joint_torque", N_JOINTS)
+        self.moment_arms_port = self.DeclareVectorInputPort("moment_arms", N_JOINTS * N_MUSCLES)
+        self.muscle_force_port = self.DeclareVectorOutputPort("muscle_force", N_MUSCLES, self._CalcForce)
+
+    def forces(self, tau8, R) -> np.ndarray:
+        if self._iterations is None:
+            return distribute_forces_nnls(tau8, R)
+        return distribute_forces(np.asarray(tau8, float), np.asarray(R, float), self._iterations)
+
+    def _CalcForce(self, context, output):
+        R = self.moment_arms_port.Eval(context).reshape(N_JOINTS, N_MUSCLES)
+        output.SetFromVector(self.forces(self.joint_torque_port.Eval(context), R))
+
+
+#: floor of f_l and f_v in the inverse muscle model (§6.7, §8 item 5)
+FL_FV_FLOOR = float(raw()["muscles"]["shared"]["inverse_model_fl_fv_floor"])
+
+
+def inverse_muscle(F_des, f_l, f_v, l_ce):
+    """(S̃, u) of MODEL_SPEC §6.7 (paper eqs. 14–15).
+
+    .. math::
+
+        \\tilde S = \\frac{\\tilde F}{F_{max}\\,\\max(f_v, 5\\cdot10^{-5})\\,\\max(f_l, 5\\cdot10^{-5})},
+        \\qquad u = \\frac{\\tilde S + h}{K_l} - l_{ce}
+
+    ``f_l, f_v, l_ce`` are the *current* values of the plant's muscles. ``u`` [m] is
+    the descending command: −u is the threshold length of the stretch reflex.
+    """
+    mc = muscle_constants()
+    S = F_des / (mc.F_max * np.maximum(f_v, FL_FV_FLOOR) * np.maximum(f_l, FL_FV_FLOOR))
+    return S, (S + mc.h) / mc.K_l - l_ce
+
+
+class InverseMuscleModel(LeafSystem):
+    """Inverse muscle model and stretch-reflex inversion (MODEL_SPEC §6.7).
+
+    Inputs ``muscle_force`` (F̃, 22), ``force_length`` (f_l, 22), ``force_velocity``
+    (f_v, 22), ``fiber_length`` (l_ce, 22, m). Outputs ``stimulation`` (S̃, 22) and
+    ``descending_command`` (u, 22, m). Direct feedthrough, stateless.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self.muscle_force_port = self.DeclareVectorInputPort("muscle_force", N_MUSCLES)
+        self.force_length_port = self.DeclareVectorInputPort("force_length", N_MUSCLES)
+        self.force_velocity_port = self.DeclareVectorInputPort("force_velocity", N_MUSCLES)
+        self.fiber_length_port = self.DeclareVectorInputPort("fiber_length", N_MUSCLES)
+        self.stimulation_port = self.DeclareVectorOutputPort("stimulation", N_MUSCLES, lambda c, o: o.SetFromVector(self._eval(c)[0]))
+        self.descending_command_port = self.DeclareVectorOutputPort(
+            "descending_command", N_MUSCLES, lambda c, o: o.SetFromVector(self._eval(c)[1])
+        )
+
+    def _eval(self, context):
+        return inverse_muscle(
+            self.muscle_force_port.Eval(context),
+            self.force_length_port.Eval(context),
+            self.force_velocity_port.Eval(context),
+            self.fiber_length_port.Eval(context),
+        )
