@@ -1,0 +1,509 @@
+"""The body: MultibodyPlant + SceneGraph + ground contact (MODEL_SPEC §2).
+
+Frames
+------
+MODEL_SPEC writes everything in a y-up MODEL world ``M`` (x forward, y up, z right;
+§2.1). Drake's world ``W`` is z-up. A fixed rotation ``R_WM = Rx(+pi/2)`` maps model
+coordinates to Drake world coordinates (x forward, y left, z up); :func:`model_to_world`
+and :func:`world_to_model` apply it. Every public helper here takes and returns MODEL
+coordinates, so the spec's formulas are used as written.
+
+Joint coordinates equal the Geyer angles (§2.3, see :mod:`walker.sdf_gen`), so an 8-vector
+of Geyer joint torques is copied, unchanged, into the plant's ``applied_generalized_force``
+(:meth:`Body.joint_torque_to_generalized_force`). The plant has no actuators.
+
+Blocks and helpers
+------------------
+* :func:`add_body` -- the simulated plant (floating or fixed trunk, ground, contact);
+* :func:`make_controller_plant` -- a separate contact-free floating plant for the internal
+  model's inverse dynamics (§6.5), same SDF, same 8-joint index maps;
+* :class:`JointLimits` / :func:`joint_limit_torque` -- the soft joint stops of §2.5;
+* :func:`failure_reason` -- the simulation-stop conditions of §2.8.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.geometry import (
+    Box,
+    GeometryId,
+    ProximityProperties,
+    AddContactMaterial,
+    SceneGraph,
+)
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.math import SpatialVelocity
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    CoulombFriction,
+    MultibodyPlant,
+    MultibodyPlantConfig,
+)
+from pydrake.multibody.tree import Frame, ModelInstanceIndex, RigidBody
+from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import MatrixGain
+
+from walker.params import (
+    JOINTS,
+    LEGS,
+    N_JOINTS,
+    JointLimitConstants,
+    joint_limits,
+    raw,
+)
+from walker.sdf_gen import CONTACT_POINTS, contact_properties, trunk_spatial_inertia, walker_sdf
+
+#: Model world (y up) -> Drake world (z up): ``p_W = R_WM p_M`` (MODEL_SPEC §2.1).
+R_WM = RotationMatrix.MakeXRotation(np.pi / 2)
+_R_WM = R_WM.matrix()
+
+#: Neutral Geyer angles per leg (MODEL_SPEC §2.2): leg straight down, foot flat.
+NEUTRAL_LEG_ANGLES = np.array([np.pi, 0.0, np.pi, np.pi / 2])
+NEUTRAL_JOINT_ANGLES = np.concatenate([NEUTRAL_LEG_ANGLES, NEUTRAL_LEG_ANGLES])
+
+#: Name of the welded body that carries the trunk's mass and inertia (see sdf_gen).
+TRUNK_INERTIA_BODY = "trunk_inertia"
+
+#: Ground brick in Drake axes (x, y, z) [m]: the spec's 400 × 0.1 × 400 (model x, y, z).
+GROUND_BRICK = tuple(float(v) for v in np.asarray(raw()["contact"]["ground_brick_m"])[[0, 2, 1]])
+
+_GRAVITY_MODEL = np.asarray(raw()["body"]["world"]["gravity_m_s2"], dtype=float)
+
+
+def model_to_world(vec) -> np.ndarray:
+    """Model-frame vector(s) ``(..., 3)`` -> Drake-world vector(s): ``R_WM v``."""
+    return np.asarray(vec, dtype=float) @ _R_WM.T
+
+
+def world_to_model(vec) -> np.ndarray:
+    """Drake-world vector(s) ``(..., 3)`` -> model-frame vector(s): ``R_WMᵀ v``."""
+    return np.asarray(vec, dtype=float) @ _R_WM
+
+
+def trunk_pose_in_world(p_model, R_model: RotationMatrix | None = None) -> RigidTransform:
+    """``X_WT`` of a trunk at model position ``p_model`` [m] with model-axes orientation
+    ``R_model = R_MT`` (default upright)."""
+    R_MT = RotationMatrix() if R_model is None else R_model
+    return RigidTransform(R_WM @ R_MT, model_to_world(p_model))
+
+
+# --------------------------------------------------------------------------------------
+# Kinematic points of interest (foot frame), MODEL_SPEC §2.3 / §2.8
+# --------------------------------------------------------------------------------------
+_FOOT = raw()["body"]["foot"]
+#: Sphere centres in the foot frame (4×3): heel −z, heel +z, ball −z, ball +z.
+FOOT_CONTACT_POINTS = np.array([_FOOT["contact_points_in_frame_m"][k] for k in CONTACT_POINTS], dtype=float)
+#: Foot COM in the foot frame, as the Simscape stop sensor sees it (§2.2, §2.8).
+FOOT_COM = np.asarray(_FOOT["com_in_frame_m"], dtype=float)
+
+
+@dataclass
+class BodyKinematics:
+    """Model-frame kinematics of the walker (all MODEL coordinates, metres, m/s, rad/s).
+
+    ``p_hip``, ``p_ankle``, ``p_foot_com`` are 2×3 (row 0 left, row 1 right);
+    ``p_contact`` is 2×4×3 (leg, point in :data:`walker.sdf_gen.CONTACT_POINTS` order).
+    ``R_trunk`` is the trunk orientation ``R_MT``; ``w_trunk`` is expressed in model axes.
+    """
+
+    p_trunk: np.ndarray
+    R_trunk: np.ndarray
+    v_trunk: np.ndarray
+    w_trunk: np.ndarray
+    p_hip: np.ndarray
+    p_ankle: np.ndarray
+    p_contact: np.ndarray
+    p_foot_com: np.ndarray
+
+
+@dataclass
+class Body:
+    """Handles to the walker inside a ``MultibodyPlant``.
+
+    Attributes:
+        plant, scene_graph: the plant (and its scene graph; ``None`` for the controller plant).
+        model_instance: the walker's model instance.
+        fixed_trunk: trunk welded to the world (8 DoF) or floating (6 + 8 DoF).
+        q_joint_index, v_joint_index: int arrays (8) -- where the 8 Geyer joints
+            ``[L HP, L HR, L K, L A, R HP, R HR, R K, R A]`` sit in the plant's q and v.
+        joints: the 8 revolute joints in that order.
+        trunk: the trunk body (frame = trunk COM).
+        thigh_frames / shank_frames / foot_frames: per leg; their origins are the hip /
+            knee / ankle joint centres.
+        contact_geometries: per leg, the 4 collision-sphere ids (CONTACT_POINTS order).
+        ground_geometry: the ground brick id (or ``None``).
+    """
+
+    plant: MultibodyPlant
+    scene_graph: SceneGraph | None
+    model_instance: ModelInstanceIndex
+    fixed_trunk: bool
+    q_joint_index: np.ndarray
+    v_joint_index: np.ndarray
+    joints: tuple
+    trunk: RigidBody
+    thigh_frames: dict
+    shank_frames: dict
+    foot_frames: dict
+    contact_geometries: dict = field(default_factory=dict)
+    ground_geometry: GeometryId | None = None
+
+    # ---- index maps as systems ------------------------------------------------------
+    @property
+    def num_plant_states(self) -> int:
+        return self.plant.num_positions() + self.plant.num_velocities()
+
+    def joint_state_matrix(self) -> np.ndarray:
+        """16×(nq+nv) selection ``[q8; qd8] = D x_plant``."""
+        nq, nv = self.plant.num_positions(), self.plant.num_velocities()
+        D = np.zeros((2 * N_JOINTS, nq + nv))
+        D[np.arange(N_JOINTS), self.q_joint_index] = 1.0
+        D[N_JOINTS + np.arange(N_JOINTS), nq + self.v_joint_index] = 1.0
+        return D
+
+    def joint_torque_matrix(self) -> np.ndarray:
+        """nv×8 map ``tau_generalized = B tau8`` (identity on the joint slots, §2.4)."""
+        B = np.zeros((self.plant.num_velocities(), N_JOINTS))
+        B[self.v_joint_index, np.arange(N_JOINTS)] = 1.0
+        return B
+
+    def joint_state_selector(self) -> MatrixGain:
+        """C++ ``MatrixGain``: plant ``state`` (nq+nv) -> ``[q8, qd8]`` (16)."""
+        return MatrixGain(self.joint_state_matrix())
+
+    def joint_torque_to_generalized_force(self) -> MatrixGain:
+        """C++ ``MatrixGain``: 8 Geyer joint torques [N m] -> ``applied_generalized_force`` (nv)."""
+        return MatrixGain(self.joint_torque_matrix())
+
+    # ---- state setters -------------------------------------------------------------
+    def set_joint_state(self, plant_context: Context, q8, qd8=None) -> None:
+        """Set the 8 joint angles [rad] (Geyer) and rates [rad/s] (default 0)."""
+        q = self.plant.GetPositions(plant_context).copy()
+        q[self.q_joint_index] = np.asarray(q8, dtype=float)
+        self.plant.SetPositions(plant_context, q)
+        v = self.plant.GetVelocities(plant_context).copy()
+        v[self.v_joint_index] = 0.0 if qd8 is None else np.asarray(qd8, dtype=float)
+        self.plant.SetVelocities(plant_context, v)
+
+    def get_joint_state(self, plant_context: Context) -> tuple[np.ndarray, np.ndarray]:
+        """``(q8, qd8)`` of the plant."""
+        return (
+            self.plant.GetPositions(plant_context)[self.q_joint_index],
+            self.plant.GetVelocities(plant_context)[self.v_joint_index],
+        )
+
+    def set_trunk_state(
+        self,
+        plant_context: Context,
+        p_model,
+        R_model: RotationMatrix | None = None,
+        v_model=(0.0, 0.0, 0.0),
+        w_model=(0.0, 0.0, 0.0),
+    ) -> None:
+        """Set the floating trunk: COM position [m], orientation ``R_MT`` (model axes),
+        COM velocity [m/s] and angular velocity [rad/s], both in model-world axes."""
+        if self.fixed_trunk:
+            raise RuntimeError("set_trunk_state: the trunk is welded to the world")
+        # The trunk's floating joint goes from the world frame to the trunk body frame.
+        self.plant.SetFreeBodyPose(plant_context, self.trunk, X_JpJc=trunk_pose_in_world(p_model, R_model))
+        V_WT = SpatialVelocity(w=model_to_world(w_model), v=model_to_world(v_model))
+        self.plant.SetFreeBodySpatialVelocity(plant_context, self.trunk, V_JpJc=V_WT)
+
+    # ---- kinematics (model frame) -------------------------------------------------------
+    def _origin_model(self, plant_context: Context, frame: Frame) -> np.ndarray:
+        return world_to_model(frame.CalcPoseInWorld(plant_context).translation())
+
+    def _points_model(self, plant_context: Context, frame: Frame, p_F: np.ndarray) -> np.ndarray:
+        p_W = self.plant.CalcPointsPositions(
+            plant_context, frame, np.asarray(p_F, dtype=float).T, self.plant.world_frame()
+        )
+        return world_to_model(p_W.T)
+
+    def trunk_position(self, plant_context: Context) -> np.ndarray:
+        """Trunk-COM position [m], model frame."""
+        return self._origin_model(plant_context, self.trunk.body_frame())
+
+    def hip_positions(self, plant_context: Context) -> np.ndarray:
+        """2×3 hip-joint centres [left; right] [m], model frame."""
+        return np.array([self._origin_model(plant_context, self.thigh_frames[leg]) for leg in LEGS])
+
+    def knee_positions(self, plant_context: Context) -> np.ndarray:
+        """2×3 knee-joint centres [left; right] [m], model frame."""
+        return np.array([self._origin_model(plant_context, self.shank_frames[leg]) for leg in LEGS])
+
+    def ankle_positions(self, plant_context: Context) -> np.ndarray:
+        """2×3 ankle-joint centres [left; right] [m], model frame."""
+        return np.array([self._origin_model(plant_context, self.foot_frames[leg]) for leg in LEGS])
+
+    def contact_point_positions(self, plant_context: Context) -> np.ndarray:
+        """2×4×3 contact-sphere centres (leg, CONTACT_POINTS order) [m], model frame."""
+        return np.array(
+            [self._points_model(plant_context, self.foot_frames[leg], FOOT_CONTACT_POINTS) for leg in LEGS]
+        )
+
+    def foot_com_positions(self, plant_context: Context) -> np.ndarray:
+        """2×3 foot COMs (spec point ``[0.02, -0.01, 0]``, without the spheres) [m]."""
+        return np.array(
+            [self._points_model(plant_context, self.foot_frames[leg], FOOT_COM[None])[0] for leg in LEGS]
+        )
+
+    def forward_kinematics(self, plant_context: Context) -> BodyKinematics:
+        """Everything the vestibular sensors and the stop conditions read (§2.8, §2.10)."""
+        X_WT = self.trunk.EvalPoseInWorld(plant_context)
+        V_WT = self.trunk.EvalSpatialVelocityInWorld(plant_context)
+        return BodyKinematics(
+            p_trunk=world_to_model(X_WT.translation()),
+            R_trunk=_R_WM.T @ X_WT.rotation().matrix(),
+            v_trunk=world_to_model(V_WT.translational()),
+            w_trunk=world_to_model(V_WT.rotational()),
+            p_hip=self.hip_positions(plant_context),
+            p_ankle=self.ankle_positions(plant_context),
+            p_contact=self.contact_point_positions(plant_context),
+            p_foot_com=self.foot_com_positions(plant_context),
+        )
+
+    def failure_reason(self, plant_context: Context) -> str | None:
+        """:func:`failure_reason` evaluated on this plant's state (§2.8)."""
+        q8, _ = self.get_joint_state(plant_context)
+        return failure_reason(
+            self.trunk_position(plant_context),
+            self.ankle_positions(plant_context)[0],
+            self.foot_com_positions(plant_context)[1],
+            q8,
+        )
+
+
+# --------------------------------------------------------------------------------------
+# Plant construction
+# --------------------------------------------------------------------------------------
+def add_trunk_inertia(plant: MultibodyPlant, model_instance: ModelInstanceIndex) -> RigidBody:
+    """Weld the trunk's mass/inertia (§2.2) to the (massless) SDF trunk link.
+
+    ``diag(4, 1, 2.5)`` kg m² is not a physically valid inertia (see :mod:`walker.sdf_gen`);
+    Drake's dynamics accept it (the spatial inertia is positive definite) but its parser
+    does not, hence this programmatic body with ``skip_validity_check``.
+    """
+    body = plant.AddRigidBody(TRUNK_INERTIA_BODY, model_instance, trunk_spatial_inertia())
+    plant.WeldFrames(plant.GetFrameByName("trunk", model_instance), body.body_frame(), RigidTransform())
+    return body
+
+
+def _parse_walker(plant: MultibodyPlant, fold_sphere_mass: bool = True) -> ModelInstanceIndex:
+    sdf = walker_sdf(fold_sphere_mass=fold_sphere_mass)
+    (model_instance,) = Parser(plant).AddModelsFromString(sdf, "sdf")
+    add_trunk_inertia(plant, model_instance)
+    for leg in LEGS:
+        for j, q0 in zip(JOINTS, NEUTRAL_LEG_ANGLES):
+            plant.GetJointByName(f"{leg}_{j}", model_instance).set_default_angle(q0)
+    plant.mutable_gravity_field().set_gravity_vector(model_to_world(_GRAVITY_MODEL))
+    return model_instance
+
+
+def _make_body(plant, scene_graph, model_instance, fixed_trunk) -> Body:
+    joints = tuple(plant.GetJointByName(f"{leg}_{j}", model_instance) for leg in LEGS for j in JOINTS)
+    return Body(
+        plant=plant,
+        scene_graph=scene_graph,
+        model_instance=model_instance,
+        fixed_trunk=fixed_trunk,
+        q_joint_index=np.array([jt.position_start() for jt in joints], dtype=int),
+        v_joint_index=np.array([jt.velocity_start() for jt in joints], dtype=int),
+        joints=joints,
+        trunk=plant.GetBodyByName("trunk", model_instance),
+        thigh_frames={leg: plant.GetFrameByName(f"{leg}_thigh", model_instance) for leg in LEGS},
+        shank_frames={leg: plant.GetFrameByName(f"{leg}_shank", model_instance) for leg in LEGS},
+        foot_frames={leg: plant.GetFrameByName(f"{leg}_foot", model_instance) for leg in LEGS},
+    )
+
+
+def ground_proximity_properties() -> ProximityProperties:
+    """Ground side of the point contact (§2.7): same per-side values as the spheres."""
+    c = contact_properties(sphere=False)
+    props = ProximityProperties()
+    AddContactMaterial(
+        dissipation=c["hunt_crossley_dissipation"],
+        point_stiffness=c["point_contact_stiffness"],
+        friction=CoulombFriction(c["mu_static"], c["mu_dynamic"]),
+        properties=props,
+    )
+    props.AddProperty("material", "relaxation_time", c["relaxation_time"])
+    return props
+
+
+def add_body(
+    builder: DiagramBuilder,
+    *,
+    time_step: float = 1e-3,
+    fixed_trunk: bool = False,
+    trunk_position_model=(0.0, 1.5, 0.0),
+    ground: bool | None = None,
+    contact_approximation: str = "tamsi",
+    stiction_tolerance: float | None = None,
+) -> Body:
+    """Add the walker plant and scene graph to ``builder`` (MODEL_SPEC §2).
+
+    Args:
+        builder: the diagram builder.
+        time_step: plant period [s]; 0 gives a continuous plant.
+        fixed_trunk: weld the trunk, upright, at ``trunk_position_model`` (fixed-trunk model);
+            otherwise a free trunk whose default pose is upright there.
+        trunk_position_model: trunk-COM position [m] in the model world (y up). The default
+            1.5 m keeps straight hanging legs (sole at 0.15 m) clear of the ground.
+        ground: add the ground brick (surface at model y = 0); default: not fixed_trunk.
+        contact_approximation: Drake discrete contact approximation ("tamsi", "sap",
+            "similar", "lagged"). SAP uses the relaxation time (exact spec damping), TAMSI
+            and similar/lagged the Hunt–Crossley dissipation (see :mod:`walker.sdf_gen`).
+        stiction_tolerance: TAMSI's friction regularisation [m/s]; default the spec's
+            critical velocity v_c = 0.01 m/s (§2.7).
+
+    Returns:
+        :class:`Body`. Point contact, gravity 9.81 m/s² along model −y (Drake −z),
+        ``use_sampled_output_ports=False``; the plant is finalized, has no actuators,
+        and its ``applied_generalized_force`` port is left for the caller.
+    """
+    if ground is None:
+        ground = not fixed_trunk
+    if stiction_tolerance is None:
+        stiction_tolerance = float(raw()["contact"]["friction"]["critical_velocity_m_s"])
+    config = MultibodyPlantConfig(
+        time_step=time_step,
+        contact_model="point",
+        discrete_contact_approximation=contact_approximation,
+        stiction_tolerance=stiction_tolerance,
+        use_sampled_output_ports=False,
+    )
+    plant, scene_graph = AddMultibodyPlant(config, builder)
+    model_instance = _parse_walker(plant)
+    trunk = plant.GetBodyByName("trunk", model_instance)
+    X_WT = trunk_pose_in_world(trunk_position_model)
+    if fixed_trunk:
+        plant.WeldFrames(plant.world_frame(), trunk.body_frame(), X_WT)
+    else:
+        plant.SetDefaultFloatingBaseBodyPose(trunk, X_WT)
+
+    ground_id = None
+    if ground:
+        world = plant.world_body()
+        # The spec's ground brick (400 × 0.1 × 400 m, surface at model y = 0, §2.1). A
+        # HalfSpace costs the same but makes SceneGraph warn about deformable contact.
+        ground_id = plant.RegisterCollisionGeometry(
+            world, RigidTransform([0, 0, -GROUND_BRICK[2] / 2]), Box(*GROUND_BRICK), "ground",
+            ground_proximity_properties(),
+        )
+        plant.RegisterVisualGeometry(
+            world, RigidTransform([0, 0, -0.05]), Box(20.0, 20.0, 0.1), "ground_visual",
+            np.array([0.75, 0.75, 0.7, 1.0]),
+        )
+    plant.Finalize()
+
+    body = _make_body(plant, scene_graph, model_instance, fixed_trunk)
+    body.ground_geometry = ground_id
+    inspector = scene_graph.model_inspector()
+    for leg in LEGS:
+        frame_id = plant.GetBodyFrameIdOrThrow(plant.GetBodyByName(f"{leg}_foot", model_instance).index())
+        by_name = {inspector.GetName(g).split("::")[-1]: g for g in inspector.GetGeometries(frame_id)}
+        body.contact_geometries[leg] = tuple(by_name[f"{leg}_{p}"] for p in CONTACT_POINTS)
+    return body
+
+
+def make_controller_plant(
+    time_step: float = 0.0, *, fold_sphere_mass: bool = False
+) -> tuple[MultibodyPlant, Body]:
+    """A separate floating-base plant for the internal model's inverse dynamics (§6.5).
+
+    Same SDF (:func:`walker.sdf_gen.walker_sdf`) and 8-joint index maps as :func:`add_body`;
+    no scene graph, no ground, no contact; continuous by default. The feet are 1.25 kg as in
+    ``model_14dof`` (the 1-g contact spheres exist only in the plant; ``fold_sphere_mass=True``
+    gives exactly the simulated plant's inertias). Gravity is set (Drake −z); remember that
+    ``CalcInverseDynamics`` includes gravity only through a ``MultibodyForces`` filled by
+    ``CalcForceElementsContribution``. Note that MODEL_SPEC §6.5's ``model_14dof`` differs
+    from the plant (mirrored left hip roll, trunk COM 5 cm lower, ...); this is the plant's
+    own geometry, the mismatches are for the internal-model block to apply.
+
+    Returns:
+        ``(plant, body)`` where ``body.scene_graph is None``.
+    """
+    plant = MultibodyPlant(time_step)
+    model_instance = _parse_walker(plant, fold_sphere_mass)
+    plant.Finalize()
+    return plant, _make_body(plant, None, model_instance, fixed_trunk=False)
+
+
+# --------------------------------------------------------------------------------------
+# Soft joint limits, MODEL_SPEC §2.5
+# --------------------------------------------------------------------------------------
+def joint_limit_torque(q8, qd8, limits: JointLimitConstants | None = None) -> np.ndarray:
+    r"""Soft joint-stop torques [N m] of MODEL_SPEC §2.5 (Geyer & Herr 2010).
+
+    .. math::
+        \tau = -k (q - q_{max}) (1 + \dot q/\omega_{max})\,[q > q_{max}]\,[1 + \dot q/\omega_{max} > 0]
+               -k (q - q_{min}) (1 - \dot q/\omega_{max})\,[q < q_{min}]\,[1 - \dot q/\omega_{max} > 0]
+
+    with ``k = 0.3 N m/deg`` and ``omega_max = 1 deg/s``; limits per joint (rad):
+    hip pitch [25°, 230°], hip roll [−15°, 50°], knee [25°, 175°], ankle [70°, 130°].
+
+    Args:
+        q8: joint angles [rad], Geyer convention, 8-vector (or ``(..., 8)``).
+        qd8: joint rates [rad/s].
+        limits: defaults to :func:`walker.params.joint_limits`.
+    """
+    lim = joint_limits() if limits is None else limits
+    q = np.asarray(q8, dtype=float)
+    qd = np.asarray(qd8, dtype=float)
+    rate = qd / lim.w_max
+    over = (q > lim.q_max) & (1.0 + rate > 0.0)
+    under = (q < lim.q_min) & (1.0 - rate > 0.0)
+    return (
+        -lim.k * (q - lim.q_max) * (1.0 + rate) * over
+        - lim.k * (q - lim.q_min) * (1.0 - rate) * under
+    )
+
+
+class JointLimits(LeafSystem):
+    """Soft joint stops of MODEL_SPEC §2.5 as a block (stateless, direct feedthrough).
+
+    Input ``joint_state`` (16): ``[q8, qd8]`` [rad, rad/s], Geyer convention.
+    Output ``joint_torque`` (8): :func:`joint_limit_torque` [N m], added to the muscle
+    torques before the plant (§2.4).
+    """
+
+    def __init__(self, limits: JointLimitConstants | None = None):
+        super().__init__()
+        self._limits = joint_limits() if limits is None else limits
+        self.joint_state_input = self.DeclareVectorInputPort("joint_state", 2 * N_JOINTS)
+        self.joint_torque_output = self.DeclareVectorOutputPort(
+            "joint_torque", N_JOINTS, self._CalcJointTorque
+        )
+
+    def _CalcJointTorque(self, context: Context, output: BasicVector) -> None:
+        x = self.joint_state_input.Eval(context)
+        output.SetFromVector(joint_limit_torque(x[:N_JOINTS], x[N_JOINTS:], self._limits))
+
+
+# --------------------------------------------------------------------------------------
+# Stop conditions, MODEL_SPEC §2.8
+# --------------------------------------------------------------------------------------
+_STOP = raw()["joints"]["stop_simulation"]
+
+
+def failure_reason(p_trunk, p_ankle_left, p_foot_com_right, q8) -> str | None:
+    """The walking model's simulation-stop conditions (MODEL_SPEC §2.8), or ``None``.
+
+    Stop when trunk-COM height ≤ 1.0 m, left ankle height ≥ 0.7 m, right-foot COM height
+    ≥ 0.7 m, or either knee outside [5°, 195°] (heights = model y [m]; the original model
+    checks only these; its other joint checks are commented out).
+    """
+    if p_trunk[1] <= _STOP["trunk_com_height_le_m"]:
+        return f"trunk height {p_trunk[1]:.3f} m below {_STOP['trunk_com_height_le_m']} m"
+    if p_ankle_left[1] >= _STOP["left_ankle_height_ge_m"]:
+        return f"left ankle height {p_ankle_left[1]:.3f} m above {_STOP['left_ankle_height_ge_m']} m"
+    if p_foot_com_right[1] >= _STOP["right_foot_com_height_ge_m"]:
+        return f"right foot COM height {p_foot_com_right[1]:.3f} m above {_STOP['right_foot_com_height_ge_m']} m"
+    lo, hi = np.deg2rad(_STOP["knee_outside_deg"])
+    for leg in LEGS:
+        qk = float(q8[LEGS.index(leg) * len(JOINTS) + JOINTS.index("knee")])
+        if not lo <= qk <= hi:
+            return f"{leg} knee angle {np.rad2deg(qk):.1f} deg outside [{np.rad2deg(lo):.0f}, {np.rad2deg(hi):.0f}] deg"
+    return None
