@@ -129,7 +129,7 @@ class InverseDynamics(LeafSystem):
         R_MB = RotationMatrix.MakeXRotation(euler[0]) @ RotationMatrix.MakeYRotation(euler[1]) @ RotationMatrix.MakeZRotation(euler[2])
         R_WM = self._R_WM
         plant.SetFreeBodyPose(ctx, self._trunk, RigidTransform(R_WM @ R_MB, R_WM @ p))
-        plant.SetFreeBodySpatialVelocity(self._trunk, SpatialVelocity(R_WM @ w, R_WM @ v), ctx)
+        plant.SetFreeBodySpatialVelocity(ctx, self._trunk, SpatialVelocity(R_WM @ w, R_WM @ v))
         qfull = plant.GetPositions(ctx)
         qfull[self._qi] = q8
         plant.SetPositions(ctx, qfull)

@@ -1,0 +1,129 @@
+"""Internal model (MODEL_SPEC §6.5–6.7): inverse dynamics, force distribution, inverse muscle model."""
+import numpy as np
+import pytest
+
+from walker import minjerk
+from walker.body import R_WM, make_controller_plant
+from walker.muscles import moment_arm_matrix
+from walker.params import N_JOINTS, N_MUSCLES, initial_joint_angles, muscle_constants, raw
+from walker.supraspinal import (
+    FL_FV_FLOOR, ForceDistribution, InverseDynamics, InverseMuscleModel, distribute_forces, distribute_forces_nnls,
+)
+
+G = 9.81
+BASE_UPRIGHT = np.array([0.0, 1.5, 0.0] + [0.0] * 9)
+
+
+@pytest.fixture(scope="module")
+def inv_dyn():
+    plant, body = make_controller_plant()
+    return InverseDynamics(plant, body.q_joint_index, body.v_joint_index, body.trunk, R_WM)
+
+
+def _straight_leg_gravity_torque(qhp):
+    """Closed form: hip-pitch torque holding a straight leg (knee π, ankle π/2) at rest, upright trunk."""
+    b = raw()["body"]
+    pts = [(b["thigh"]["mass_kg"], np.array([0.0, -0.16])), (b["shank"]["mass_kg"], np.array([0.0, -0.46 - 0.18])),
+           (b["foot"]["mass_kg"], np.array([0.02, -0.92 - 0.01]))]
+    phi = np.pi - qhp
+    c, s = np.cos(phi), np.sin(phi)
+    return -G * sum(m * (c * p[0] - s * p[1]) for m, p in pts)
+
+
+@pytest.mark.parametrize("qhp", [np.pi, 2.6, 2.2, 3.5])
+def test_inverse_dynamics_static_hip_torque_equals_the_closed_form(inv_dyn, qhp):
+    q = np.array([qhp, 0.0, np.pi, np.pi / 2] * 2)
+    tau = inv_dyn.torque(q, np.zeros(8), BASE_UPRIGHT, np.zeros(8))
+    assert tau[0] == pytest.approx(_straight_leg_gravity_torque(qhp), abs=1e-6)
+    assert tau[4] == pytest.approx(_straight_leg_gravity_torque(qhp), abs=1e-6)
+
+
+def test_inverse_dynamics_inertial_term_about_the_knee(inv_dyn):
+    """Horizontal shank (knee at 90°, thigh vertical): knee torque = I_knee q̈ + gravity of shank and foot."""
+    b = raw()["body"]
+    q = np.array([np.pi, 0.0, np.pi / 2, np.pi / 2] * 2)
+    t0 = inv_dyn.torque(q, np.zeros(8), BASE_UPRIGHT, np.zeros(8))
+    acc = np.zeros(8)
+    acc[2] = 10.0
+    t1 = inv_dyn.torque(q, np.zeros(8), BASE_UPRIGHT, acc)
+    m_s, m_f = b["shank"]["mass_kg"], b["foot"]["mass_kg"]
+    # inertia of shank + foot about the knee axis (z): parallel axis; foot COM at ankle + Rz(-π/2 rotation chain)
+    I_s = b["shank"]["inertia_about_com_kgm2_diag_xyz"][2] + m_s * 0.18**2
+    # foot frame relative to shank: Rz(π/2 − qA) = I at qA = π/2; foot COM [0.02, −0.01] from the ankle [0, −0.46]
+    r_f = np.array([0.02, -0.47])
+    I_f = b["foot"]["inertia_about_com_kgm2_diag_xyz"][2] + m_f * (r_f @ r_f)
+    assert (t1 - t0)[2] == pytest.approx((I_s + I_f) * 10.0, rel=1e-6)
+
+
+def _stepping_movement(n=101, T=0.5):
+    """A stepping swing of the left leg (sinusoid postures of the paper's Fig. 4), min-jerk in T."""
+    qa = np.array([2.7365, 0.1174, 1.8830, 1.4415])
+    qb = np.array([2.2357, -0.1174, 3.0791, 2.0450])
+    t = np.linspace(0, T, n)
+    x, v, a = minjerk.trajectory(qa, qb, T, t)
+    q0 = initial_joint_angles()
+    Q = np.tile(q0, (n, 1))
+    Q[:, :4] = x
+    V = np.zeros((n, 8))
+    V[:, :4] = v
+    A = np.zeros((n, 8))
+    A[:, :4] = a
+    return Q, V, A
+
+
+def test_force_distribution_is_non_negative_and_reproduces_stepping_torques_within_3_Nm(inv_dyn):
+    """Paper: the 7-iteration scheme reproduces τ̃ 'with an RMS error below 3 N per joint for a usual stepping movement'."""
+    Q, V, A = _stepping_movement()
+    res = {"as_built": [], "paper": [], "nnls": []}
+    for q, v, a in zip(Q, V, A):
+        tau = inv_dyn.torque(q, v, BASE_UPRIGHT, a)
+        R = np.asarray(moment_arm_matrix(q))
+        for name, F in (("as_built", distribute_forces(tau, R, 6)), ("paper", distribute_forces(tau, R, 7)),
+                        ("nnls", distribute_forces_nnls(tau, R))):
+            assert np.all(F >= 0)
+            res[name].append((R @ F - tau)[:4])
+    rms = {k: np.sqrt(np.mean(np.square(v), axis=0)) for k, v in res.items()}
+    assert np.all(rms["as_built"] < 3.0), rms
+    assert np.all(rms["paper"] <= rms["as_built"] + 1e-9)
+    assert np.all(rms["nnls"] <= rms["as_built"] + 1e-6)
+
+
+def test_force_distribution_residual_shrinks_with_every_iteration():
+    """A pure hip-flexion torque needs HFL and RF; RF's knee extension must be cancelled by flexors,
+    which the iteration finds step by step: the torque residual falls monotonically."""
+    q = initial_joint_angles()
+    R = np.asarray(moment_arm_matrix(q))
+    tau = np.zeros(8)
+    tau[0] = -20.0
+    res = [np.linalg.norm(R @ distribute_forces(tau, R, k) - tau) for k in range(1, 9)]
+    assert all(b < a for a, b in zip(res, res[1:])), res
+    assert res[5] < 0.05 * 20.0  # as built (6): within 5 % of the commanded torque
+    F = distribute_forces(tau, R, 6)
+    assert F[2] > 0 and F[5] > 0  # HFL and RF carry the flexion
+    fd = ForceDistribution("as_built")
+    ctx = fd.CreateDefaultContext()
+    fd.GetInputPort("joint_torque").FixValue(ctx, tau)
+    fd.GetInputPort("moment_arms").FixValue(ctx, R.ravel())
+    np.testing.assert_allclose(fd.GetOutputPort("muscle_force").Eval(ctx), F)
+    with pytest.raises(ValueError, match="not in"):
+        ForceDistribution("seven")
+
+
+def test_inverse_muscle_model_floors_and_command():
+    mc = muscle_constants()
+    F = np.full(N_MUSCLES, 100.0)
+    f_l = np.full(N_MUSCLES, 0.5)
+    f_v = np.zeros(N_MUSCLES)  # t = 0: tendon slack, f_v = 0 → floored at 5e-5
+    lce = mc.l_opt.copy()
+    imm = InverseMuscleModel()
+    ctx = imm.CreateDefaultContext()
+    for name, v in (("muscle_force", F), ("force_length", f_l), ("force_velocity", f_v), ("fiber_length", lce)):
+        imm.GetInputPort(name).FixValue(ctx, v)
+    S = imm.GetOutputPort("stimulation").Eval(ctx)
+    np.testing.assert_allclose(S, 100.0 / (mc.F_max * FL_FV_FLOOR * 0.5))
+    np.testing.assert_allclose(imm.GetOutputPort("descending_command").Eval(ctx), (S + mc.h) / mc.K_l - lce)
+
+
+def test_inverse_dynamics_feedthrough(inv_dyn):
+    out = inv_dyn.GetOutputPort("joint_torque").get_index()
+    assert all(inv_dyn.HasDirectFeedthrough(i, out) for i in range(inv_dyn.num_input_ports()))
