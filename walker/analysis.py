@@ -1,23 +1,30 @@
 """Error measures used by every study — defined once, here.
 
-Normalised root-mean-squared error (paper "normalized root-mean-squared-error"):
+Normalised root-mean-squared error (the paper's "normalized root-mean-squared-error"):
 
 .. math::
 
-    \\mathrm{nRMSE} = \\frac{\\sqrt{\\tfrac1n\\sum_k \\lVert x_k - \\tilde x_k\\rVert^2}}{\\mathrm{ROM}}
+    \\mathrm{nRMSE} = \\frac{\\sqrt{\\tfrac1n\\sum_k \\lVert x_k - \\tilde x_k\\rVert^2}}{\\mathrm{range}(\\tilde x)}
 
-* joint angles: ``x`` realised, ``x̃`` planned, one joint at a time; ``ROM`` is the
-  joint's range of motion, ``q_max − q_min`` of the soft joint limits (MODEL_SPEC §2.5:
-  hip pitch 205°, hip roll 65°, knee 150°, ankle 60°) — :func:`joint_nrmse`;
-* ankle paths (3-D): ``‖·‖`` is the Euclidean distance and ``ROM`` is the diagonal of
-  the bounding box of the planned ankle path over the whole study, i.e. the extent of
-  the workspace the study covers — :func:`path_nrmse`.
+the RMSE between the realised ``x`` and the planned ``x̃`` divided by the range of
+motion of the planned movement over the same window:
+
+* joint angles (one joint at a time): ``range = max(x̃) − min(x̃)`` —
+  :func:`joint_nrmse`;
+* ankle paths (3-D): ``‖·‖`` is the Euclidean distance and the range is the diagonal of
+  the planned path's bounding box — :func:`path_nrmse`.
+
+The window is the one the paper reports: the whole 10-s trial for the sinusoid study,
+each movement (then averaged over the 24 movements) for the centre-out ankle path, each
+100-movement sequence for the random study. Applied to the authors' own fixed-trunk
+outputs (``walker/data/authors_fixed_trunk.npz``) this definition gives 0.029 for the
+centre-out ankle path (paper 0.028) and 0.024 / 0.020 / 0.027 / 0.083 for the sinusoid
+joints (paper 0.022 / 0.018 / 0.029 / 0.09), which is how it was identified.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .params import N_JOINTS_LEG, joint_limits
 
 
 def rmse(actual, planned, axis=0) -> np.ndarray:
@@ -26,24 +33,25 @@ def rmse(actual, planned, axis=0) -> np.ndarray:
     return np.sqrt(np.mean(d * d, axis=axis))
 
 
-def joint_range_of_motion(leg_only: bool = True) -> np.ndarray:
-    """ROM per joint [rad] (4 for one leg, or 8)."""
-    rom = joint_limits().range_of_motion
-    return rom[:N_JOINTS_LEG] if leg_only else rom
+def movement_range(planned, axis=0) -> np.ndarray:
+    """Range of motion of a planned movement, ``max − min`` along ``axis``."""
+    planned = np.asarray(planned, float)
+    return planned.max(axis=axis) - planned.min(axis=axis)
 
 
 def joint_nrmse(q_actual, q_planned) -> np.ndarray:
-    """Per-joint nRMSE of (n, 4) leg-joint trajectories, normalised by the joint ROM."""
-    return rmse(q_actual, q_planned) / joint_range_of_motion()
+    """Per-joint nRMSE of (n, k) trajectories: RMSE ÷ range of the planned trajectory (nan if it does not move)."""
+    rng = movement_range(q_planned)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(rng > 1e-12, rmse(q_actual, q_planned) / rng, np.nan)
 
 
-def path_nrmse(p_actual, p_planned, extent=None) -> float:
-    """nRMSE of a 3-D path (n, 3); ``extent`` defaults to the planned path's bounding-box diagonal."""
+def path_nrmse(p_actual, p_planned) -> float:
+    """nRMSE of a 3-D path (n, 3): Euclidean RMSE ÷ bounding-box diagonal of the planned path."""
     p_planned = np.asarray(p_planned, float)
-    if extent is None:
-        extent = path_extent(p_planned)
+    extent = path_extent(p_planned)
     err = np.linalg.norm(np.asarray(p_actual, float) - p_planned, axis=1)
-    return float(np.sqrt(np.mean(err**2)) / extent)
+    return float(np.sqrt(np.mean(err**2)) / extent) if extent > 1e-12 else float("nan")
 
 
 def path_extent(p) -> float:

@@ -25,6 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from pydrake.geometry import (
     Box,
     GeometryId,
@@ -450,15 +451,15 @@ def joint_limit_torque(q8, qd8, limits: JointLimitConstants | None = None) -> np
         limits: defaults to :func:`walker.params.joint_limits`.
     """
     lim = joint_limits() if limits is None else limits
-    q = np.asarray(q8, dtype=float)
-    qd = np.asarray(qd8, dtype=float)
-    rate = qd / lim.w_max
-    over = (q > lim.q_max) & (1.0 + rate > 0.0)
-    under = (q < lim.q_min) & (1.0 - rate > 0.0)
-    return (
-        -lim.k * (q - lim.q_max) * (1.0 + rate) * over
-        - lim.k * (q - lim.q_min) * (1.0 - rate) * under
-    )
+    return _joint_limit_kernel(np.asarray(q8, dtype=float), np.asarray(qd8, dtype=float), lim.q_min, lim.q_max, lim.k, lim.w_max)
+
+
+@njit(cache=True)
+def _joint_limit_kernel(q, qd, q_min, q_max, k, w_max):
+    rate = qd / w_max
+    over = (q > q_max) & (1.0 + rate > 0.0)
+    under = (q < q_min) & (1.0 - rate > 0.0)
+    return -k * (q - q_max) * (1.0 + rate) * over - k * (q - q_min) * (1.0 - rate) * under
 
 
 class JointLimits(LeafSystem):

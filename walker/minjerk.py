@@ -114,3 +114,14 @@ def planner_update(state, q, qd, qdd, x_t, v_t, a_t, phase_id, duration, h, free
             s[i] += h * j
     s[I_TE] = t_e + h
     return s
+
+
+@njit(cache=True)
+def commanded_acceleration(state, mask, duration, limit):
+    """``clip(∫j, ±limit) · mask · [t_e < T_tot]`` — the planner's output law (§6.4)."""
+    n = mask.shape[0]
+    out = np.zeros(n)
+    if state[I_TE] < duration - 1e-9:
+        for i in range(n):
+            out[i] = min(max(state[i], -limit), limit) * mask[i]
+    return out

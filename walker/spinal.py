@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from pydrake.systems.framework import LeafSystem
 
 from .filters import lowpass_coefficient
@@ -61,17 +62,39 @@ class StretchReflex(LeafSystem):
 
     def stimulation(self, x, u) -> np.ndarray:
         """Output law for filter state ``x`` (88) and current command ``u`` (22)."""
-        n = N_MUSCLES
-        udot = (u - x[n : 2 * n]) / self.tau
-        s = self._Kl * (x[:n] + x[2 * n : 3 * n]) + self._Kv * (udot + x[3 * n :]) - self._h
-        return np.clip(s, S_SW_MIN, S_SW_MAX)
+        return _reflex_output(np.asarray(x, float), np.asarray(u, float), self.tau, self._Kl, self._Kv, self._h, S_SW_MIN, S_SW_MAX)
 
     def _CalcStimulation(self, context, output):
         x = context.get_discrete_state(self._state_index).get_value()
         output.SetFromVector(self.stimulation(x, self.descending_command_port.Eval(context)))
 
     def _DoUpdate(self, context, discrete_state):
-        u = self.descending_command_port.Eval(context)
-        inp = np.concatenate([u, u, self.fiber_length_port.Eval(context), self.fiber_velocity_port.Eval(context)])
         x = context.get_discrete_state(self._state_index).get_value()
-        discrete_state.get_mutable_vector(self._state_index).SetFromVector(self._a * x + (1.0 - self._a) * inp)
+        discrete_state.get_mutable_vector(self._state_index).SetFromVector(
+            _reflex_filter_step(x, self.descending_command_port.Eval(context), self.fiber_length_port.Eval(context),
+                                self.fiber_velocity_port.Eval(context), self._a)
+        )
+
+
+@njit(cache=True)
+def _reflex_output(x, u, tau, K_l, K_v, h, s_min, s_max):
+    n = u.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        udot = (u[i] - x[n + i]) / tau
+        s = K_l * (x[i] + x[2 * n + i]) + K_v * (udot + x[3 * n + i]) - h
+        out[i] = min(max(s, s_min), s_max)
+    return out
+
+
+@njit(cache=True)
+def _reflex_filter_step(x, u, l_ce, v_ce, a):
+    n = u.shape[0]
+    out = np.empty(4 * n)
+    b = 1.0 - a
+    for i in range(n):
+        out[i] = a * x[i] + b * u[i]
+        out[n + i] = a * x[n + i] + b * u[i]
+        out[2 * n + i] = a * x[2 * n + i] + b * l_ce[i]
+        out[3 * n + i] = a * x[3 * n + i] + b * v_ce[i]
+    return out

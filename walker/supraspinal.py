@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.tree import MultibodyForces
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -81,9 +81,8 @@ class MinimumJerkPlanner(LeafSystem):
             float(phase_id), float(duration), self.period, FREEZE_BELOW,
         )
         discrete_state.get_mutable_vector(self._plan_index).SetFromVector(s_next)
-        live = 1.0 if s_next[minjerk.I_TE] < duration - 1e-9 else 0.0
-        acc = np.clip(s_next[minjerk.I_ACC], -ACCEL_LIMIT, ACCEL_LIMIT) * mask * live
-        discrete_state.get_mutable_vector(self._out_index).SetFromVector(acc)
+        discrete_state.get_mutable_vector(self._out_index).SetFromVector(
+            minjerk.commanded_acceleration(s_next, mask, float(duration), ACCEL_LIMIT))
 
 
 class InverseDynamics(LeafSystem):
@@ -117,26 +116,35 @@ class InverseDynamics(LeafSystem):
         self._R_WM = R_WM
         self._forces = MultibodyForces(controller_plant)
         self._vdot = np.zeros(controller_plant.num_velocities())
+        self._nq = controller_plant.num_positions()
+        self._base_key = None
         self.joint_state_port = self.DeclareVectorInputPort("joint_state", 2 * N_JOINTS)
         self.base_state_port = self.DeclareVectorInputPort("base_state", 12)
         self.desired_acceleration_port = self.DeclareVectorInputPort("desired_acceleration", N_JOINTS)
         self.joint_torque_port = self.DeclareVectorOutputPort("joint_torque", N_JOINTS, self._CalcTorque)
 
+    def _set_base(self, base12) -> None:
+        """Pose and velocity of the trunk (base) in the controller plant; recomputed only on change."""
+        key = base12.tobytes()
+        if key == self._base_key:
+            return
+        p, v, w, euler = base12[0:3], base12[3:6], base12[6:9], base12[9:12]
+        R_MB = RotationMatrix.MakeXRotation(euler[0]).multiply(RotationMatrix.MakeYRotation(euler[1])).multiply(
+            RotationMatrix.MakeZRotation(euler[2]))
+        Rwm = self._R_WM.matrix()
+        self._plant.SetFreeBodyPose(self._ctx, self._trunk, RigidTransform(self._R_WM.multiply(R_MB), Rwm @ p))
+        self._plant.SetFreeBodySpatialVelocity(self._ctx, self._trunk, SpatialVelocity(Rwm @ w, Rwm @ v))
+        self._x = self._plant.GetPositionsAndVelocities(self._ctx).copy()
+        self._base_key = key
+
     def torque(self, q8, qd8, base12, qdd8) -> np.ndarray:
         """Plain-function form of the block (same computation as the output port)."""
         plant, ctx = self._plant, self._ctx
-        p, v, w, euler = base12[0:3], base12[3:6], base12[6:9], base12[9:12]
-        R_MB = RotationMatrix.MakeXRotation(euler[0]) @ RotationMatrix.MakeYRotation(euler[1]) @ RotationMatrix.MakeZRotation(euler[2])
-        R_WM = self._R_WM
-        plant.SetFreeBodyPose(ctx, self._trunk, RigidTransform(R_WM @ R_MB, R_WM @ p))
-        plant.SetFreeBodySpatialVelocity(ctx, self._trunk, SpatialVelocity(R_WM @ w, R_WM @ v))
-        qfull = plant.GetPositions(ctx)
-        qfull[self._qi] = q8
-        plant.SetPositions(ctx, qfull)
-        vfull = plant.GetVelocities(ctx)
-        vfull[self._vi] = qd8
-        plant.SetVelocities(ctx, vfull)
-        self._vdot[:] = 0.0
+        self._set_base(np.asarray(base12, float))
+        x = self._x
+        x[self._qi] = q8
+        x[self._nq + self._vi] = qd8
+        plant.SetPositionsAndVelocities(ctx, x)
         self._vdot[self._vi] = qdd8
         plant.CalcForceElementsContribution(ctx, self._forces)
         tau = plant.CalcInverseDynamics(ctx, self._vdot, self._forces)
@@ -150,9 +158,29 @@ class InverseDynamics(LeafSystem):
 
 
 @njit(cache=True)
-def _leg_pinv(R):
-    """Moore–Penrose pseudo-inverse of a full-row-rank 4×11 block: Rᵀ (R Rᵀ)⁻¹."""
-    return R.T @ np.linalg.inv(R @ R.T)
+def _chol4_solve(M, b):
+    """Solve M x = b for a 4×4 symmetric positive-definite M (Cholesky, no allocation beyond x)."""
+    n = 4
+    L = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            s = M[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = np.sqrt(s) if i == j else s / L[j, j]
+    y = np.empty(n)
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * y[k]
+        y[i] = s / L[i, i]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+    return x
 
 
 @njit(cache=True)
@@ -161,19 +189,34 @@ def distribute_forces(tau8, R, iterations):
 
     ``F(1) = P τ``, ``F(k+1) = P (R min(F(k), 0))``, ``F̃ = Σ_k max(F(k), 0)`` for
     k = 1..iterations (as built: 6; the paper: 7). ``R`` is the 8×22 torque matrix
-    (τ = R F); P its pseudo-inverse, computed per leg (R is block diagonal).
+    (τ = R F, block diagonal per leg); ``P = Rᵀ (R Rᵀ)⁻¹`` is its Moore–Penrose
+    pseudo-inverse (each 4×11 leg block has full row rank), applied by a Cholesky solve.
     """
-    F = np.zeros(2 * N_MUSCLES_LEG)
+    nj, nm = N_JOINTS_LEG, N_MUSCLES_LEG
+    F = np.zeros(2 * nm)
+    M = np.empty((nj, nj))
     for leg in range(2):
-        r0, c0 = leg * N_JOINTS_LEG, leg * N_MUSCLES_LEG
-        Rl = np.ascontiguousarray(R[r0 : r0 + N_JOINTS_LEG, c0 : c0 + N_MUSCLES_LEG])
-        P = _leg_pinv(Rl)
-        Fk = P @ np.ascontiguousarray(tau8[r0 : r0 + N_JOINTS_LEG])
-        total = np.zeros(N_MUSCLES_LEG)
+        r0, c0 = leg * nj, leg * nm
+        for i in range(nj):
+            for j in range(nj):
+                s = 0.0
+                for k in range(nm):
+                    s += R[r0 + i, c0 + k] * R[r0 + j, c0 + k]
+                M[i, j] = s
+        rhs = tau8[r0 : r0 + nj].copy()
         for _ in range(iterations):
-            total += np.maximum(Fk, 0.0)
-            Fk = P @ (Rl @ np.minimum(Fk, 0.0))
-        F[c0 : c0 + N_MUSCLES_LEG] = total
+            y = _chol4_solve(M, rhs)
+            for i in range(nj):
+                rhs[i] = 0.0
+            for k in range(nm):
+                fk = 0.0
+                for i in range(nj):
+                    fk += R[r0 + i, c0 + k] * y[i]
+                if fk > 0.0:
+                    F[c0 + k] += fk
+                else:
+                    for i in range(nj):
+                        rhs[i] += R[r0 + i, c0 + k] * fk
     return F
 
 
@@ -236,9 +279,17 @@ def inverse_muscle(F_des, f_l, f_v, l_ce):
     ``f_l, f_v, l_ce`` are the *current* values of the plant's muscles. ``u`` [m] is
     the descending command: −u is the threshold length of the stretch reflex.
     """
-    mc = muscle_constants()
-    S = F_des / (mc.F_max * np.maximum(f_v, FL_FV_FLOOR) * np.maximum(f_l, FL_FV_FLOOR))
-    return S, (S + mc.h) / mc.K_l - l_ce
+    return _inverse_muscle(np.asarray(F_des, float), np.asarray(f_l, float), np.asarray(f_v, float), np.asarray(l_ce, float),
+                           _MC.F_max, FL_FV_FLOOR, _MC.h, _MC.K_l)
+
+
+_MC = muscle_constants()
+
+
+@njit(cache=True)
+def _inverse_muscle(F_des, f_l, f_v, l_ce, F_max, floor, h, K_l):
+    S = F_des / (F_max * np.maximum(f_v, floor) * np.maximum(f_l, floor))
+    return S, (S + h) / K_l - l_ce
 
 
 class InverseMuscleModel(LeafSystem):
@@ -255,10 +306,8 @@ class InverseMuscleModel(LeafSystem):
         self.force_length_port = self.DeclareVectorInputPort("force_length", N_MUSCLES)
         self.force_velocity_port = self.DeclareVectorInputPort("force_velocity", N_MUSCLES)
         self.fiber_length_port = self.DeclareVectorInputPort("fiber_length", N_MUSCLES)
-        self.stimulation_port = self.DeclareVectorOutputPort("stimulation", N_MUSCLES, lambda c, o: o.SetFromVector(self._eval(c)[0]))
-        self.descending_command_port = self.DeclareVectorOutputPort(
-            "descending_command", N_MUSCLES, lambda c, o: o.SetFromVector(self._eval(c)[1])
-        )
+        self.descending_command_port = self.DeclareVectorOutputPort("descending_command", N_MUSCLES, self._CalcCommand)
+        self.stimulation_port = self.DeclareVectorOutputPort("stimulation", N_MUSCLES, self._CalcStimulation)
 
     def _eval(self, context):
         return inverse_muscle(
@@ -267,3 +316,9 @@ class InverseMuscleModel(LeafSystem):
             self.force_velocity_port.Eval(context),
             self.fiber_length_port.Eval(context),
         )
+
+    def _CalcCommand(self, context, output):
+        output.SetFromVector(self._eval(context)[1])
+
+    def _CalcStimulation(self, context, output):
+        output.SetFromVector(self._eval(context)[0])

@@ -1,0 +1,51 @@
+"""Meshcat replays written as self-contained HTML files.
+
+:func:`write_replay` rebuilds the body (visual geometry of ``sdf/walker.sdf``) in a
+visualisation-only diagram, poses it at every frame of a logged trajectory, records
+the frames into a Meshcat animation and saves ``meshcat.StaticHtml()`` — a file that
+opens in any browser without a running server.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def write_replay(path, t, q8, *, fixed_trunk: bool = True, trunk_position=(0.0, 1.5, 0.0), trunk_poses=None, fps: float = 50.0):
+    """Write an HTML replay of joint trajectories ``q8`` (n, 8) sampled at ``t`` (n,).
+
+    ``trunk_poses``: optional (n, 7) Drake free-body positions [quaternion wxyz, xyz]
+    of the trunk for a floating body; otherwise the trunk is welded at
+    ``trunk_position`` (model axes, m).
+    """
+    from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
+    from pydrake.systems.framework import DiagramBuilder
+
+    from .body import add_body
+
+    t = np.asarray(t, float)
+    q8 = np.asarray(q8, float)
+    builder = DiagramBuilder()
+    body = add_body(builder, time_step=0.0, fixed_trunk=fixed_trunk, trunk_position_model=trunk_position, ground=True)
+    meshcat = Meshcat()
+    vis = MeshcatVisualizer.AddToBuilder(builder, body.scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration))
+    diagram = builder.Build()
+    ctx = diagram.CreateDefaultContext()
+    pc = body.plant.GetMyMutableContextFromRoot(ctx)
+    vis.StartRecording(set_transforms_while_recording=False)
+    frames = np.arange(t[0], t[-1] + 1e-9, 1.0 / fps)
+    idx = np.clip(np.searchsorted(t, frames), 0, len(t) - 1)
+    for k, i in zip(frames, idx):
+        ctx.SetTime(float(k))
+        if trunk_poses is not None:
+            q = body.plant.GetPositions(pc)
+            q[:7] = trunk_poses[i]
+            body.plant.SetPositions(pc, q)
+        body.set_joint_state(pc, q8[i], np.zeros(8))
+        diagram.ForcedPublish(ctx)
+    vis.StopRecording()
+    vis.PublishRecording()
+    html = meshcat.StaticHtml()
+    Path(path).write_text(html)
+    return Path(path)

@@ -1,0 +1,59 @@
+"""The ``walker`` command.
+
+::
+
+    walker reach {center-out,sinusoid,random} [--out DIR] [--scenario FILE] [--set key=value ...]
+    walker diagram [--out DIR]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _reach(args) -> int:
+    from .experiments.reaching import ReachScenario, run_study
+    from .scenario import ScenarioError, load_scenario
+
+    overrides = [f"study={args.study}"] + list(args.set or [])
+    try:
+        scn = load_scenario(ReachScenario, args.scenario, overrides)
+    except (ScenarioError, ValueError) as e:
+        print(f"walker reach: invalid scenario: {e}", file=sys.stderr)
+        return 2
+    out = Path(args.out or f"runs/reach-{args.study}")
+    summary = run_study(scn, out, replay=not args.no_replay)
+    print(json.dumps({k: summary[k] for k in ("study", "status", "reason", "metrics", "paper") if k in summary}, indent=2))
+    print(f"wrote {out}/", file=sys.stderr)
+    return 0 if summary.get("status") == "completed" else 1
+
+
+def _diagram(args) -> int:
+    from .diagrams import write_diagrams
+
+    for p in write_diagrams(Path(args.out)):
+        print(p)
+    return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="walker", description="Neuromuscular model of human walking (Ramadan et al. 2022) on Drake")
+    sub = ap.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("reach", help="voluntary swing-leg movements with a fixed trunk (paper Figs. 3-5)")
+    r.add_argument("study", choices=("center-out", "sinusoid", "random"))
+    r.add_argument("--out", help="output folder (default runs/reach-STUDY)")
+    r.add_argument("--scenario", help="YAML scenario file (see scenario.yaml in any output folder)")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario field, e.g. --set random.movements_per_time=10")
+    r.add_argument("--no-replay", action="store_true", help="skip the Meshcat HTML replay")
+    r.set_defaults(func=_reach)
+    d = sub.add_parser("diagram", help="regenerate diagrams/ (Graphviz .dot and .svg of each diagram)")
+    d.add_argument("--out", default="diagrams")
+    d.set_defaults(func=_diagram)
+    args = ap.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,641 @@
+"""Voluntary swing-leg movements with a fixed trunk (paper "Swing leg movement", Figs. 3–5).
+
+Three studies, each a sequence of point-to-point movements executed by the full
+swing-leg controller (planner → internal model → stretch reflex → muscles):
+
+* ``center-out`` — 12 ankle targets covering the workspace, 0.5 s out and 0.5 s back
+  to the centre (the walking initial posture of the left leg). Targets are the ankle
+  positions (and end ankle angles) that the authors' own fixed-trunk run
+  ``out_muscle_b`` reached, rounded to 1 mm / 0.01 rad, turned into joint targets by
+  closed-form inverse kinematics (:func:`walker.kinematics.leg_ik`).
+* ``sinusoid`` — all four joints move back and forth between two postures of a stepping
+  movement (those of the authors' run ``out1_muscle``) at 1 Hz for 10 s.
+* ``random`` — 11 movement times 0.1…1.0 s, 100 random targets each, uniform in
+  15–85 % of every joint's range of motion, excluding postures in which any MTU would
+  be shorter than its tendon slack length.
+
+The "planned" trajectory of a movement is the nominal minimum-jerk quintic from the
+previous target (at rest) to the new one in the movement time; errors are the
+nRMSE of :mod:`walker.analysis` (RMSE ÷ range of motion).
+"""
+
+import dataclasses
+import math
+import time as _time
+from dataclasses import dataclass
+from typing import List
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from .. import analysis, minjerk
+from ..kinematics import ankle_positions, leg_ik
+from ..params import DATA_DIR, JOINTS, N_JOINTS, N_JOINTS_LEG, initial_joint_angles, joint_limits, muscle_constants
+from ..scenario import field
+
+STUDIES = ("center-out", "sinusoid", "random")
+
+#: paper values (Ramadan et al. 2022, "Swing leg movement")
+PAPER = {
+    "center-out": {"end_deviation_max_m": 0.12e-3, "ankle_path_nrmse": 0.028,
+                   "path_length_vs_ankle_rmse": {"R": 0.33, "p": 0.11},
+                   "path_length_vs_joint_rmse": {"hip_pitch": {"R": 0.71, "p": 0.01}, "hip_roll": {"R": -0.16, "p": 0.45},
+                                                 "knee": {"R": 0.36, "p": 0.08}, "ankle": {"R": 0.25, "p": 0.18}}},
+    "sinusoid": {"nrmse": {"hip_pitch": 0.022, "hip_roll": 0.018, "knee": 0.029, "ankle": 0.09}},
+    "random": {"description": "Fig. 5: error high below 0.3 s, minimum near 0.4 s; in the walking range below 0.1 "
+                              "(hip, knee) and 0.2 (ankle)",
+               "walking_range_max_nrmse": {"hip_pitch": 0.1, "hip_roll": 0.1, "knee": 0.1, "ankle": 0.2},
+               "minimum_near_s": 0.4,
+               "path_length_vs_ankle_rmse": {"R": 0.05, "p": 0.07}},
+}
+
+# Ankle targets (trunk frame, m) and end ankle angles (rad) of the 12 centre-out
+# movements: the end points of the authors' run out_muscle_b (t = 0.5, 1.5, …, 11.5 s).
+CENTER_OUT_TARGETS = [
+    [0.701, -0.935, -0.208], [0.706, -0.939, -0.100], [0.701, -0.935, 0.008],
+    [-0.170, -1.066, -0.206], [-0.166, -1.075, -0.100], [-0.168, -1.071, -0.030],
+    [0.238, -1.172, -0.279], [0.272, -1.171, 0.083], [0.017, -1.215, 0.083],
+    [0.520, -1.047, 0.086], [0.520, -1.047, -0.286], [0.017, -1.215, -0.283],
+]
+CENTER_OUT_ANKLE = [1.44, 1.44, 1.44, 2.08, 2.09, 2.10, 1.45, 1.45, 1.45, 1.75, 1.45, 1.45]
+# the two postures of the sinusoid study (authors' run out1_muscle): [hip pitch, hip roll, knee, ankle]
+SINUSOID_A = [2.2357, -0.1174, 3.0791, 2.0450]
+SINUSOID_B = [2.7365, 0.1174, 1.8830, 1.4415]
+
+
+@dataclass
+class CenterOut:
+    movement_time_s: float = field(0.5, range=(0.1, 5.0), doc="duration of every out and return movement")
+    targets_m: List[List[float]] = field(CENTER_OUT_TARGETS, doc="ankle targets, trunk frame [m]")
+    ankle_rad: List[float] = field(CENTER_OUT_ANKLE, doc="ankle joint angle at each target [rad]")
+
+
+@dataclass
+class Sinusoid:
+    frequency_hz: float = field(1.0, range=(0.1, 5.0), doc="back-and-forth frequency")
+    duration_s: float = field(10.0, range=(0.5, 600.0))
+    posture_a: List[float] = field(SINUSOID_A, doc="[hip pitch, hip roll, knee, ankle] rad")
+    posture_b: List[float] = field(SINUSOID_B)
+
+
+@dataclass
+class RandomTargets:
+    movement_times_s: List[float] = field([round(0.1 * k, 1) for k in range(1, 11)] + [1.0], doc="movement times")
+    movements_per_time: int = field(100, range=(1, 10000))
+    range_fraction_low: float = field(0.15, range=(0.0, 0.5))
+    range_fraction_high: float = field(0.85, range=(0.5, 1.0))
+    seed: int = field(0, range=(0, 2**31 - 1))
+
+
+@dataclass
+class ReachScenario:
+    """Scenario of a fixed-trunk reaching study (every field has a bound)."""
+
+    study: str = field("center-out", choices=STUDIES)
+    leg: str = field("left", choices=("left", "right"), doc="the moving leg")
+    period_s: float = field(1e-3, range=(1e-4, 2e-3), doc="plant step = period of every block")
+    muscle_substeps: int = field(0, range=(0, 100), doc="contractile-element substeps per period; 0 = MuscleBank default")
+    force_distribution: str = field("as_built", choices=("as_built", "paper", "nnls"))
+    trunk_height_m: float = field(1.5, range=(1.05, 3.0), doc="height of the welded trunk COM")
+    hold_other_leg: bool = field(True, doc="plan the other leg to hold its initial posture")
+    settle_s: float = field(0.0, range=(0.0, 5.0), doc="hold the initial posture this long before the first movement")
+    workers: int = field(1, range=(1, 64), doc="processes for the random study")
+    center_out: CenterOut = field(CenterOut())
+    sinusoid: Sinusoid = field(Sinusoid())
+    random: RandomTargets = field(RandomTargets())
+
+    def check(self):
+        n = len(self.center_out.targets_m)
+        if len(self.center_out.ankle_rad) != n:
+            raise ValueError(f"center_out.ankle_rad has {len(self.center_out.ankle_rad)} entries, center_out.targets_m has {n}")
+        for i, t in enumerate(self.center_out.targets_m):
+            if len(t) != 3:
+                raise ValueError(f"center_out.targets_m[{i}] must have 3 coordinates, got {len(t)}")
+        for name in ("posture_a", "posture_b"):
+            if len(getattr(self.sinusoid, name)) != N_JOINTS_LEG:
+                raise ValueError(f"sinusoid.{name} must have 4 joint angles")
+        for i, T in enumerate(self.random.movement_times_s):
+            if not 0.05 <= T <= 5.0:
+                raise ValueError(f"random.movement_times_s[{i}] = {T} is out of range: allowed [0.05, 5.0]")
+
+
+class MovementSchedule(Diagram):
+    """Piecewise-constant movement goals for the planner, as a function of time (C++ sources).
+
+    Movement ``k`` starts at ``starts[k]``, lasts ``durations[k]`` and aims at
+    ``targets[k]`` (8 joint angles, zero target velocity and acceleration).
+    Outputs ``target`` (24), ``phase`` (2: k, duration) and ``swing_mask`` (8).
+    After the last movement its (expired) phase persists: the planner then commands
+    zero acceleration and the reflexes hold the leg. Built from Drake's
+    ``TrajectorySource`` (zero-order hold) so that it costs no Python per step.
+    """
+
+    def __init__(self, starts, durations, targets, mask):
+        super().__init__()
+        self.starts = np.asarray(starts, float)
+        self.durations = np.asarray(durations, float)
+        self.targets = np.asarray(targets, float).reshape(-1, N_JOINTS)
+        self.mask = np.asarray(mask, float)
+        n = len(self.starts)
+        values = np.zeros((3 * N_JOINTS + 2, n))
+        values[:N_JOINTS] = self.targets.T
+        values[3 * N_JOINTS] = np.arange(n)
+        values[3 * N_JOINTS + 1] = self.durations
+        # ZOH breaks: the movement k holds on [starts[k], starts[k+1]); one extra break ends the last one
+        breaks = np.append(self.starts, self.starts[-1] + max(self.durations[-1], 1e-3))
+        values = np.hstack([values, values[:, -1:]])
+        b = DiagramBuilder()
+        src = b.AddNamedSystem("goals", TrajectorySource(PiecewisePolynomial.ZeroOrderHold(breaks, values)))
+        demux = b.AddNamedSystem("split", Demultiplexer([3 * N_JOINTS, 2]))
+        b.Connect(src.get_output_port(), demux.get_input_port())
+        mask_src = b.AddNamedSystem("mask", ConstantVectorSource(self.mask))
+        b.ExportOutput(demux.get_output_port(0), "target")
+        b.ExportOutput(demux.get_output_port(1), "phase")
+        b.ExportOutput(mask_src.get_output_port(), "swing_mask")
+        b.BuildInto(self)
+
+    def index(self, t: float) -> int:
+        return max(int(np.searchsorted(self.starts, t + 1e-9, side="right")) - 1, 0)
+
+    @property
+    def end_time(self) -> float:
+        return float(self.starts[-1] + self.durations[-1])
+
+
+@dataclass
+class Movements:
+    """A movement sequence of one leg: start posture, then (target, duration) pairs."""
+
+    q_start: np.ndarray  # (8,)
+    targets: np.ndarray  # (n, 4) joint targets of the moving leg
+    durations: np.ndarray  # (n,)
+    settle: float = 0.0
+
+    @property
+    def starts(self) -> np.ndarray:
+        return self.settle + np.concatenate([[0.0], np.cumsum(self.durations)[:-1]])
+
+    @property
+    def end_time(self) -> float:
+        return float(self.settle + self.durations.sum())
+
+
+def _leg_slice(leg: str) -> slice:
+    i = 0 if leg == "left" else N_JOINTS_LEG
+    return slice(i, i + N_JOINTS_LEG)
+
+
+def make_schedule(mv: Movements, leg: str, hold_other_leg: bool) -> MovementSchedule:
+    sl = _leg_slice(leg)
+    n = len(mv.durations) + (1 if mv.settle > 0 else 0)
+    targets = np.tile(mv.q_start, (n, 1))
+    durations = list(mv.durations)
+    starts = list(mv.starts)
+    rows = mv.targets
+    if mv.settle > 0:
+        durations = [mv.settle] + durations
+        starts = [0.0] + starts
+        rows = np.vstack([mv.q_start[sl], rows])
+    targets[:, sl] = rows
+    mask = np.zeros(N_JOINTS)
+    mask[:] = 1.0 if hold_other_leg else 0.0
+    mask[sl] = 1.0
+    return MovementSchedule(starts, durations, targets, mask)
+
+
+def planned_trajectory(mv: Movements, t: np.ndarray, leg: str) -> np.ndarray:
+    """Nominal minimum-jerk joint trajectory of the moving leg at times ``t``: (len(t), 4)."""
+    sl = _leg_slice(leg)
+    out = np.tile(mv.q_start[sl], (len(t), 1))
+    prev = mv.q_start[sl]
+    for t0, T, tgt in zip(mv.starts, mv.durations, mv.targets):
+        m = (t >= t0 - 1e-9) & (t < t0 + T - 1e-9) if T else np.zeros_like(t, bool)
+        x, _, _ = minjerk.trajectory(prev, tgt, T, t[m] - t0)
+        out[m] = x
+        out[t >= t0 + T - 1e-9] = tgt
+        prev = tgt
+    return out
+
+
+def center_out_movements(scn: ReachScenario) -> Movements:
+    q0 = initial_joint_angles()
+    sl = _leg_slice(scn.leg)
+    center = q0[sl]
+    rows = []
+    for p, qa in zip(scn.center_out.targets_m, scn.center_out.ankle_rad):
+        p = np.array(p, float)
+        if scn.leg == "right":
+            p[2] = -p[2]
+        rows += [np.concatenate([leg_ik(p, scn.leg), [qa]]), center]
+    T = scn.center_out.movement_time_s
+    return Movements(q0, np.array(rows), np.full(len(rows), T), scn.settle_s)
+
+
+def sinusoid_movements(scn: ReachScenario) -> Movements:
+    s = scn.sinusoid
+    T = 0.5 / s.frequency_hz
+    n = max(int(round(s.duration_s / T)), 1)
+    rows = [np.array(s.posture_b if k % 2 == 0 else s.posture_a, float) for k in range(n)]
+    return Movements(initial_joint_angles(), np.array(rows), np.full(n, T), scn.settle_s)
+
+
+def feasible(q4: np.ndarray, leg: str) -> bool:
+    """No MTU of the moving leg shorter than its tendon slack length (paper: such postures excluded)."""
+    from ..muscles import mtu_lengths
+
+    q8 = initial_joint_angles()
+    q8[_leg_slice(leg)] = q4
+    mc = muscle_constants()
+    return bool(np.all(np.asarray(mtu_lengths(q8)) >= mc.l_slack))
+
+
+def random_targets(scn: ReachScenario, n: int, rng: np.random.Generator) -> np.ndarray:
+    jl = joint_limits()
+    sl = _leg_slice(scn.leg)
+    lo = jl.q_min[sl] + scn.random.range_fraction_low * jl.range_of_motion[sl]
+    hi = jl.q_min[sl] + scn.random.range_fraction_high * jl.range_of_motion[sl]
+    out = []
+    while len(out) < n:
+        q = rng.uniform(lo, hi)
+        if feasible(q, scn.leg):
+            out.append(q)
+    return np.array(out)
+
+
+def random_movements(scn: ReachScenario, movement_time: float, index: int) -> Movements:
+    rng = np.random.default_rng([scn.random.seed, index])
+    tg = random_targets(scn, scn.random.movements_per_time, rng)
+    return Movements(initial_joint_angles(), tg, np.full(len(tg), movement_time), scn.settle_s)
+
+
+class SimulationDiverged(RuntimeError):
+    pass
+
+
+def simulate(scn: ReachScenario, mv: Movements, progress=None, chunk: float = 0.25) -> dict:
+    """Run one movement sequence; returns the logged time series and a status.
+
+    Stops cleanly (status ``diverged`` with a reason) on NaN or a joint more than
+    0.5 rad outside its soft limits, and still returns what was logged.
+    """
+    from ..diagrams import build_fixed_trunk
+
+    sched = make_schedule(mv, scn.leg, scn.hold_other_leg)
+    fd = build_fixed_trunk(
+        sched, period=scn.period_s, trunk_height=scn.trunk_height_m,
+        muscle_substeps=scn.muscle_substeps or None, force_distribution=scn.force_distribution,
+    )
+    sim = Simulator(fd.diagram)
+    ctx = sim.get_mutable_context()
+    fd.initialize(ctx, mv.q_start)
+    sim.Initialize()
+    jl = joint_limits()
+    t_end = mv.end_time + 1e-9
+    status, reason = "completed", None
+    wall0 = _time.perf_counter()
+    t = 0.0
+    while t < t_end - 1e-9:
+        t = min(t + chunk, t_end)
+        sim.AdvanceTo(t)
+        x = fd.plant.GetPositions(fd.plant.GetMyContextFromRoot(ctx))
+        q = x[fd.body.q_joint_index]
+        if not np.all(np.isfinite(q)):
+            status, reason = "diverged", f"non-finite joint angle at t = {t:.3f} s"
+            break
+        bad = (q < jl.q_min - 0.5) | (q > jl.q_max + 0.5)
+        if bad.any():
+            j = int(np.argmax(bad))
+            status, reason = "diverged", f"joint {j} = {q[j]:.3f} rad more than 0.5 rad outside its range at t = {t:.3f} s"
+            break
+        if progress is not None:
+            progress(t, t_end)
+    wall = _time.perf_counter() - wall0
+    logs = {name: lg.FindLog(ctx) for name, lg in fd.loggers.items()}
+    out = {"t": logs["joint_state"].sample_times().copy()}
+    for name, log in logs.items():
+        out[name] = log.data().T.copy()
+    out["status"], out["reason"], out["wall_s"], out["sim_s"] = status, reason, wall, float(ctx.get_time())
+    return out
+
+
+def movement_windows(mv: Movements, t: np.ndarray):
+    """Boolean masks of the samples of each movement [t_k, t_k + T_k]."""
+    return [(t >= t0 - 1e-9) & (t <= t0 + T + 1e-9) for t0, T in zip(mv.starts, mv.durations)]
+
+
+def evaluate_joint_errors(mv, t, q_leg, planned):
+    """Per-movement nRMSE (n, 4) and raw RMSE (n, 4)."""
+    rows_n, rows_r = [], []
+    for m in movement_windows(mv, t):
+        rows_r.append(analysis.rmse(q_leg[m], planned[m]))
+        rows_n.append(analysis.joint_nrmse(q_leg[m], planned[m]))
+    return np.array(rows_n), np.array(rows_r)
+
+
+def _joint_dict(v):
+    return {j: float(x) for j, x in zip(JOINTS, v)}
+
+
+def center_out_metrics(mv: Movements, t, q_leg, leg: str) -> dict:
+    """End deviation, per-movement ankle-path nRMSE (mean over movements), path-length correlations."""
+    planned = planned_trajectory(mv, t, leg)
+    p_act = ankle_positions(q_leg, leg)
+    p_plan = ankle_positions(planned, leg)
+    ends, lengths, rmse_cart, nrmse_path = [], [], [], []
+    for (t0, T, tgt), m in zip(zip(mv.starts, mv.durations, mv.targets), movement_windows(mv, t)):
+        i_end = min(int(np.searchsorted(t, t0 + T - 1e-9)), len(t) - 1)
+        ends.append(float(np.linalg.norm(p_act[i_end] - ankle_positions(tgt[None], leg)[0])))
+        lengths.append(analysis.path_length(p_plan[m]))
+        rmse_cart.append(float(analysis.rmse(np.linalg.norm(p_act[m] - p_plan[m], axis=1), 0.0)))
+        nrmse_path.append(analysis.path_nrmse(p_act[m], p_plan[m]))
+    _, joint_rmse = evaluate_joint_errors(mv, t, q_leg, planned)
+    R, p = analysis.pearson(lengths, rmse_cart)
+    corr_j = {}
+    for k, j in enumerate(JOINTS):
+        rj, pj = analysis.pearson(lengths, joint_rmse[:, k])
+        corr_j[j] = {"R": rj, "p": pj}
+    return {
+        "end_deviation_max_m": float(np.max(ends)),
+        "end_deviation_m": ends,
+        "ankle_path_nrmse": float(np.mean(nrmse_path)),
+        "ankle_path_nrmse_per_movement": nrmse_path,
+        "ankle_rmse_m": rmse_cart,
+        "path_length_m": {"min": float(np.min(lengths)), "max": float(np.max(lengths))},
+        "path_lengths_m": lengths,
+        "path_length_vs_ankle_rmse": {"R": R, "p": p},
+        "path_length_vs_joint_rmse": corr_j,
+    }
+
+
+def sinusoid_metrics(mv: Movements, t, q_leg, leg: str) -> dict:
+    """Per-joint nRMSE over the whole trial (paper Fig. 4 numbers)."""
+    planned = planned_trajectory(mv, t, leg)
+    m = (t >= mv.settle - 1e-9) & (t <= mv.end_time + 1e-9)
+    return {"nrmse": _joint_dict(analysis.joint_nrmse(q_leg[m], planned[m]))}
+
+
+def random_sequence_metrics(mv: Movements, t, q_leg, leg: str) -> dict:
+    """Per-joint nRMSE over the sequence (paper Fig. 5) and per-movement raw errors for correlations."""
+    planned = planned_trajectory(mv, t, leg)
+    m_all = (t >= mv.settle - 1e-9) & (t <= mv.end_time + 1e-9)
+    _, rr = evaluate_joint_errors(mv, t, q_leg, planned)
+    p_act, p_plan = ankle_positions(q_leg, leg), ankle_positions(planned, leg)
+    lengths, cart = [], []
+    for m in movement_windows(mv, t):
+        lengths.append(analysis.path_length(p_plan[m]))
+        cart.append(float(analysis.rmse(np.linalg.norm(p_act[m] - p_plan[m], axis=1), 0.0)))
+    return {"nrmse": analysis.joint_nrmse(q_leg[m_all], planned[m_all]), "rmse_per_movement": rr,
+            "path_lengths": np.array(lengths), "ankle_rmse": np.array(cart)}
+
+
+# ---------------------------------------------------------------- authors' runs
+def authors_runs() -> dict:
+    """The authors' fixed-trunk outputs shipped in ``walker/data/authors_fixed_trunk.npz``.
+
+    An extract of ``shared/reference/flexiblewalker_fixed_trunk_outputs.npz`` (MODEL_SPEC
+    §7.1): runs out_muscle_b (centre-out), out1_muscle (sinusoid), out_rnd_m25…m60
+    (random, movement time 0.25…0.60 s), signals tout, Llegq, AnklePosL, DesiredAccelerations.
+    """
+    d = np.load(DATA_DIR / "authors_fixed_trunk.npz")
+    runs = {}
+    for k in d.files:
+        r, s = k.split("__")
+        runs.setdefault(r, {})[s] = d[k]
+    return runs
+
+
+def authors_movements(t: np.ndarray, q_leg: np.ndarray, T: float) -> Movements:
+    """Movements of an authors' run, with targets inferred as the posture at each movement's end."""
+    n = int(math.floor(t[-1] / T + 1e-6))
+    ends = [q_leg[min(int(np.searchsorted(t, (k + 1) * T - 1e-9)), len(t) - 1)] for k in range(n)]
+    q0 = np.concatenate([q_leg[0], initial_joint_angles()[N_JOINTS_LEG:]])
+    return Movements(q0, np.array(ends), np.full(n, T))
+
+
+def _uniform(r, step=1e-3):
+    """Resample an authors' run (variable-step ode15s output) at a uniform step."""
+    t = r["tout"][:, 0]
+    tu = np.arange(0.0, t[-1] + 1e-12, step)
+    return tu, np.column_stack([np.interp(tu, t, r["Llegq"][:, k]) for k in range(N_JOINTS_LEG)])
+
+
+def authors_metrics(study: str) -> dict:
+    """The same metrics computed on the authors' own fixed-trunk model outputs.
+
+    Their runs are resampled at 1 ms; the targets are inferred as the posture at the end of
+    each movement (so an end deviation cannot be computed for them).
+    """
+    runs = {k: dict(zip(("tout", "Llegq"), _uniform(v))) for k, v in authors_runs().items()}
+    for v in runs.values():
+        v["tout"] = v["tout"][:, None]
+    if study == "center-out":
+        r = runs["out_muscle_b"]
+        t, q = r["tout"][:, 0], r["Llegq"]
+        mv = authors_movements(t, q, 0.5)
+        m = center_out_metrics(mv, t, q, "left")
+        return {"run": "out_muscle_b", "targets": "inferred: posture at the end of each movement",
+                **{k: m[k] for k in ("ankle_path_nrmse", "path_length_m", "path_length_vs_ankle_rmse", "path_length_vs_joint_rmse")}}
+    if study == "sinusoid":
+        r = runs["out1_muscle"]
+        t, q = r["tout"][:, 0], r["Llegq"]
+        mv = authors_movements(t, q, 0.5)
+        return {"run": "out1_muscle", "targets": "inferred: posture at the end of each movement", **sinusoid_metrics(mv, t, q, "left")}
+    out = {"run": "out_rnd_m25..m60", "targets": "inferred: posture at the end of each movement", "movement_time_s": [], "nrmse": {j: [] for j in JOINTS}}
+    for name, T in (("out_rnd_m25", 0.25), ("out_rnd_m30", 0.3), ("out_rnd_m40", 0.4), ("out_rnd_m50", 0.5), ("out_rnd_m60", 0.6)):
+        r = runs[name]
+        t, q = r["tout"][:, 0], r["Llegq"]
+        mv = authors_movements(t, q, T)
+        m = random_sequence_metrics(mv, t, q, "left")
+        out["movement_time_s"].append(T)
+        for k, j in enumerate(JOINTS):
+            out["nrmse"][j].append(float(m["nrmse"][k]))
+    return out
+
+
+# ---------------------------------------------------------------- running a study
+def _progress_printer(label: str):
+    import sys
+
+    state = {"last": -1.0}
+
+    def report(t, t_end):
+        frac = t / t_end
+        if frac - state["last"] >= 0.05 or t >= t_end - 1e-9:
+            state["last"] = frac
+            sys.stderr.write(f"\r{label}: {100 * frac:5.1f} %  (t = {t:6.2f} / {t_end:.2f} s)")
+            if t >= t_end - 1e-9:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+
+    return report
+
+
+def _random_job(args):
+    scn, T, index = args
+    mv = random_movements(scn, T, index)
+    res = simulate(scn, mv)
+    sl = _leg_slice(scn.leg)
+    q_leg = res["joint_state"][:, sl]
+    n_done = int(np.sum(mv.starts + mv.durations <= res["sim_s"] + 1e-9))
+    mv_done = Movements(mv.q_start, mv.targets[:n_done], mv.durations[:n_done], mv.settle)
+    m = random_sequence_metrics(mv_done, res["t"], q_leg, scn.leg) if n_done else None
+    return {"T": T, "index": index, "status": res["status"], "reason": res["reason"], "wall_s": res["wall_s"],
+            "sim_s": res["sim_s"], "metrics": m, "t": res["t"], "q_leg": q_leg,
+            "planned": planned_trajectory(mv_done, res["t"], scn.leg) if n_done else q_leg * np.nan, "targets": mv.targets}
+
+
+def run_study(scn: ReachScenario, out_dir, *, replay: bool = True, quiet: bool = False) -> dict:
+    """Run ``scn.study``, write every output into ``out_dir`` and return the summary dict.
+
+    Files: ``summary.json``, ``timeseries.npz`` and ``.csv``, PNG figures, ``replay.html``
+    (Meshcat) and ``scenario.yaml`` (the resolved scenario). A run that diverges still
+    writes what it has, with ``status`` and ``reason`` in the summary.
+    """
+    import json
+    from pathlib import Path
+
+    from .. import plots
+    from ..params import MUSCLE_NAMES, N_MUSCLES_LEG
+    from ..scenario import dump_scenario
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    dump_scenario(scn, out / "scenario.yaml")
+    sl = _leg_slice(scn.leg)
+    msl = slice(0, N_MUSCLES_LEG) if scn.leg == "left" else slice(N_MUSCLES_LEG, 2 * N_MUSCLES_LEG)
+    summary = {"study": scn.study, "leg": scn.leg, "paper": PAPER[scn.study]}
+    if scn.study in ("center-out", "sinusoid"):
+        mv = center_out_movements(scn) if scn.study == "center-out" else sinusoid_movements(scn)
+        res = simulate(scn, mv, progress=None if quiet else _progress_printer(scn.study))
+        t, q = res["t"], res["joint_state"][:, :N_JOINTS]
+        q_leg = q[:, sl]
+        n_done = int(np.sum(mv.starts + mv.durations <= res["sim_s"] + 1e-9))
+        mv_done = Movements(mv.q_start, mv.targets[:n_done], mv.durations[:n_done], mv.settle)
+        planned = planned_trajectory(mv, t, scn.leg)
+        p_act, p_plan = ankle_positions(q_leg, scn.leg), ankle_positions(planned, scn.leg)
+        summary.update(status=res["status"], reason=res["reason"], simulated_s=res["sim_s"], wall_s=res["wall_s"],
+                       realtime_factor=res["sim_s"] / max(res["wall_s"], 1e-9), movements_completed=n_done,
+                       movements_planned=len(mv.durations))
+        if n_done >= 3:
+            metrics = (center_out_metrics if scn.study == "center-out" else sinusoid_metrics)(mv_done, t, q_leg, scn.leg)
+        else:
+            metrics = {}
+        summary["metrics"] = metrics
+        summary["authors_model"] = authors_metrics(scn.study)
+        arrays = {"t": t, "q": q, "qd": res["joint_state"][:, N_JOINTS:], "planned_leg": planned, "ankle": p_act, "ankle_planned": p_plan,
+                  **{k: res[k] for k in ("desired_acceleration", "desired_torque", "muscle_torque", "descending_command",
+                                          "stimulation", "muscle_force", "activation")}}
+        np.savez_compressed(out / "timeseries.npz", **arrays, muscle_names=np.array(MUSCLE_NAMES))
+        header = ["t"] + [f"q_{n}" for n in _joint_names()] + [f"planned_{scn.leg}_{j}" for j in JOINTS] + \
+                 [f"ankle_{c}" for c in "xyz"] + [f"ankle_planned_{c}" for c in "xyz"]
+        np.savetxt(out / "timeseries.csv", np.column_stack([t, q, planned, p_act, p_plan]), delimiter=",",
+                   header=",".join(header), comments="", fmt="%.7g")
+        title = f"{scn.study}, {scn.leg} leg, trunk fixed"
+        if scn.study == "center-out":
+            plots.ankle_paths(out / "ankle_paths.png", p_act, p_plan, title=title)
+        plots.joint_trajectories(out / "joint_trajectories.png", t, q_leg, planned, title=title)
+        plots.muscle_signals(out / "muscles.png", t, res["stimulation"][:, msl], res["muscle_force"][:, msl],
+                             [n.split("_", 1)[1] for n in MUSCLE_NAMES[msl]], title=title)
+        if replay:
+            from ..animation import write_replay
+
+            write_replay(out / "replay.html", t, q, fixed_trunk=True, trunk_position=(0.0, scn.trunk_height_m, 0.0))
+    else:
+        jobs = [(scn, float(T), i) for i, T in enumerate(scn.random.movement_times_s)]
+        results = []
+        import sys
+        import time as _t
+
+        t0 = _t.perf_counter()
+        if scn.workers > 1:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
+            with ProcessPoolExecutor(max_workers=scn.workers, mp_context=mp.get_context("spawn")) as ex:
+                futs = [ex.submit(_random_job, j) for j in jobs]
+                for k, f in enumerate(as_completed(futs)):
+                    results.append(f.result())
+                    if not quiet:
+                        r = results[-1]
+                        sys.stderr.write(f"random: {k + 1}/{len(jobs)} sequences done (T = {r['T']:.2f} s, {r['status']}, "
+                                         f"{_t.perf_counter() - t0:.0f} s elapsed)\n")
+        else:
+            for k, j in enumerate(jobs):
+                results.append(_random_job(j))
+                if not quiet:
+                    r = results[-1]
+                    sys.stderr.write(f"random: {k + 1}/{len(jobs)} sequences done (T = {r['T']:.2f} s, {r['status']}, "
+                                     f"{_t.perf_counter() - t0:.0f} s elapsed)\n")
+        results.sort(key=lambda r: r["index"])
+        mts, mean, rows = [], {j: [] for j in JOINTS}, []
+        lengths, cart = [], []
+        for r in results:
+            mts.append(r["T"])
+            m = r["metrics"]
+            for k, j in enumerate(JOINTS):
+                mean[j].append(float(m["nrmse"][k]) if m is not None else float("nan"))
+            if m is not None:
+                for i in range(len(m["path_lengths"])):
+                    rows.append([r["T"], i, *m["rmse_per_movement"][i], m["path_lengths"][i], m["ankle_rmse"][i]])
+                lengths += list(m["path_lengths"])
+                cart += list(m["ankle_rmse"])
+        rows = np.array(rows)
+        corr = {}
+        if len(rows) > 2:
+            R, p = analysis.pearson(lengths, cart)
+            corr["path_length_vs_ankle_rmse"] = {"R": R, "p": p}
+            corr["path_length_vs_joint_rmse"] = {}
+            for k, j in enumerate(JOINTS):
+                rj, pj = analysis.pearson(rows[:, -2], rows[:, 2 + k])
+                corr["path_length_vs_joint_rmse"][j] = {"R": rj, "p": pj}
+        sim_s = sum(r["sim_s"] for r in results)
+        wall = _t.perf_counter() - t0
+        summary.update(status="completed" if all(r["status"] == "completed" for r in results) else "diverged",
+                       reason="; ".join(f"T={r['T']}: {r['reason']}" for r in results if r["reason"]) or None,
+                       simulated_s=sim_s, wall_s=wall, workers=scn.workers,
+                       movements_completed=int(len(rows)), movements_planned=int(sum(len(r["targets"]) for r in results)))
+        summary["metrics"] = {"movement_time_s": mts, "nrmse": mean, **corr}
+        summary["authors_model"] = authors_metrics("random")
+        header = "movement_time_s,index," + ",".join(f"rmse_{j}_rad" for j in JOINTS) + ",path_length_m,ankle_rmse_m"
+        np.savetxt(out / "movements.csv", rows, delimiter=",", header=header, comments="", fmt="%.7g")
+        np.savez_compressed(out / "timeseries.npz", **{f"T{r['T']:.2f}_{k}": r[k] for r in results for k in ("t", "q_leg", "planned", "targets")})
+        header = ["sequence_movement_time_s", "t"] + [f"q_{scn.leg}_{j}" for j in JOINTS] + [f"planned_{scn.leg}_{j}" for j in JOINTS]
+        np.savetxt(out / "timeseries.csv", np.vstack([np.column_stack([np.full(len(r["t"]), r["T"]), r["t"], r["q_leg"], r["planned"]]) for r in results]),
+                   delimiter=",", header=",".join(header), comments="", fmt="%.7g")
+        plots.error_vs_movement_time(out / "error_vs_movement_time.png", mts, mean, None, summary["authors_model"],
+                                     title=f"random targets, {scn.random.movements_per_time} movements per time")
+        pick = min(results, key=lambda r: abs(r["T"] - 0.4))
+        w = pick["t"] <= min(pick["t"][-1], 10.0)
+        plots.joint_trajectories(out / "joint_trajectories.png", pick["t"], pick["q_leg"], pick["planned"],
+                                 title=f"random targets, T = {pick['T']:.2f} s (first 10 s)", t_window=(0, 10.0))
+        if replay:
+            from ..animation import write_replay
+
+            q8 = np.tile(initial_joint_angles(), (int(w.sum()), 1))
+            q8[:, sl] = pick["q_leg"][w]
+            write_replay(out / "replay.html", pick["t"][w], q8, fixed_trunk=True, trunk_position=(0.0, scn.trunk_height_m, 0.0))
+    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2))
+    return summary
+
+
+def _joint_names():
+    from ..params import JOINT_NAMES
+
+    return JOINT_NAMES
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        return None if not np.isfinite(x) else float(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
