@@ -41,15 +41,16 @@ def bare_plant(sim_time: float, period: float = 1e-3) -> float:
     body = add_body(b, time_step=period, fixed_trunk=True, ground=False)
     plant = body.plant
     nq, nv = plant.num_positions(), plant.num_velocities()
-    # PD hold about q0: tau = -Kp (q - q0) - Kd qd, a stateless C++ AffineSystem
+    # PD hold about q0: tau = -Kp (q - q0) - Kd qd (Kp 50 N m/rad, Kd 0.5 N m s/rad: stable with the explicit
+    # applied force at 1 ms even for the 5e-3 kg m2 foot), a stateless C++ AffineSystem
     q0 = initial_joint_angles()
     K = np.zeros((nv, nq + nv))
     y0 = np.zeros(nv)
     for i, (qi, vi) in enumerate(zip(body.q_joint_index, body.v_joint_index)):
-        K[vi, qi] = -200.0
-        K[vi, nq + vi] = -20.0
-        y0[vi] = 200.0 * q0[i]
-    pd = b.AddSystem(AffineSystem(np.zeros((0, 0)), np.zeros((0, nq + nv)), np.zeros(0), np.zeros((nv, 0)), K, y0, period))
+        K[vi, qi] = -50.0
+        K[vi, nq + vi] = -0.5
+        y0[vi] = 50.0 * q0[i]
+    pd = b.AddSystem(AffineSystem(np.zeros((0, 0)), np.zeros((0, nq + nv)), np.zeros(0), np.zeros((nv, 0)), K, y0, 0.0))
     b.Connect(plant.get_state_output_port(), pd.get_input_port())
     b.Connect(pd.get_output_port(), plant.get_applied_generalized_force_input_port())
     d = b.Build()

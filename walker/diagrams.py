@@ -75,11 +75,14 @@ class FixedTrunkDiagram:
 
 
 def build_fixed_trunk(schedule, *, period: float = 1e-3, trunk_height: float = 1.5, muscle_substeps: int | None = None,
-                      force_distribution: str = "as_built", log_period: float | None = None) -> FixedTrunkDiagram:
+                      force_distribution: str = "as_built", log_period: float | None = None,
+                      state_estimate_tau: float = STATE_ESTIMATE_TAU) -> FixedTrunkDiagram:
     """Fixed-trunk diagram driven by ``schedule``, a system with outputs ``target`` (24),
     ``phase`` (2) and ``swing_mask`` (8) (see :class:`walker.experiments.reaching.MovementSchedule`).
 
-    ``period`` is the plant step and the period of every discrete block [s].
+    ``period`` is the plant step and the period of every discrete block [s];
+    ``state_estimate_tau`` the time constant of the internal model's state estimate
+    (as built 0.01 s; 0 = undelayed by one period only).
     """
     builder = DiagramBuilder()
     body = body_mod.add_body(builder, time_step=period, fixed_trunk=True, trunk_position_model=(0.0, trunk_height, 0.0), ground=False)
@@ -119,7 +122,7 @@ def build_fixed_trunk(schedule, *, period: float = 1e-3, trunk_height: float = 1
     for name in ("target", "phase", "swing_mask"):
         builder.Connect(sched.GetOutputPort(name), planner.GetInputPort(name))
 
-    estimate = builder.AddNamedSystem("state_estimate", low_pass_filter(STATE_ESTIMATE_TAU, 2 * N_JOINTS, period))
+    estimate = builder.AddNamedSystem("state_estimate", low_pass_filter(state_estimate_tau, 2 * N_JOINTS, period))
     builder.Connect(joints.get_output_port(), estimate.get_input_port())
     base = builder.AddNamedSystem(
         "trunk_state", ConstantVectorSource(np.array([0.0, trunk_height, 0.0] + [0.0] * 9))

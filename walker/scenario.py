@@ -52,7 +52,7 @@ def _check_value(key: str, value, tp, md: dict):
             raise ScenarioError(f"{key}: expected a mapping of the fields of {tp.__name__}, got {value!r}")
         _check_mapping(key + ".", value, tp)
         return
-    if origin in (list, typing.List):
+    if origin is list:
         (item_tp,) = typing.get_args(tp) or (object,)
         if not isinstance(value, list):
             raise ScenarioError(f"{key}: expected a list of {_type_name(item_tp)}, got {value!r}")
@@ -124,7 +124,7 @@ def _floatify(data, schema):
         tp = hints[key]
         if tp is float and isinstance(value, int) and not isinstance(value, bool):
             data[key] = float(value)
-        elif typing.get_origin(tp) in (list, typing.List) and typing.get_args(tp) == (float,) and isinstance(value, list):
+        elif typing.get_origin(tp) is list and typing.get_args(tp) == (float,) and isinstance(value, list):
             data[key] = [float(v) if isinstance(v, int) and not isinstance(v, bool) else v for v in value]
         elif dataclasses.is_dataclass(tp) and isinstance(value, dict):
             _floatify(value, tp)

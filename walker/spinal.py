@@ -83,7 +83,8 @@ def _reflex_output(x, u, tau, K_l, K_v, h, s_min, s_max):
     for i in range(n):
         udot = (u[i] - x[n + i]) / tau
         s = K_l * (x[i] + x[2 * n + i]) + K_v * (udot + x[3 * n + i]) - h
-        out[i] = min(max(s, s_min), s_max)
+        # clip, but let a NaN through (np.clip semantics) so that a diverging run is detected
+        out[i] = s if s != s else min(max(s, s_min), s_max)
     return out
 
 

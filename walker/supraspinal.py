@@ -193,6 +193,8 @@ def distribute_forces(tau8, R, iterations):
     pseudo-inverse (each 4×11 leg block has full row rank), applied by a Cholesky solve.
     """
     nj, nm = N_JOINTS_LEG, N_MUSCLES_LEG
+    if not np.all(np.isfinite(tau8)):
+        return np.full(2 * nm, np.nan)  # propagate, so that a diverging run is detected downstream
     F = np.zeros(2 * nm)
     M = np.empty((nj, nj))
     for leg in range(2):

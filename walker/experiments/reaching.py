@@ -10,9 +10,11 @@ swing-leg controller (planner → internal model → stretch reflex → muscles)
   closed-form inverse kinematics (:func:`walker.kinematics.leg_ik`).
 * ``sinusoid`` — all four joints move back and forth between two postures of a stepping
   movement (those of the authors' run ``out1_muscle``) at 1 Hz for 10 s.
-* ``random`` — 11 movement times 0.1…1.0 s, 100 random targets each, uniform in
-  15–85 % of every joint's range of motion, excluding postures in which any MTU would
-  be shorter than its tendon slack length.
+* ``random`` — 11 movement times 0.1…1.0 s, 100 random targets each, uniform per joint,
+  excluding postures in which any MTU would be shorter than its tendon slack length.
+  By default the intervals are those the authors' own random runs cover (a walking-sized
+  range); ``random.range_source: soft_limits`` samples 15–85 % of the §2.5 range of
+  motion instead, which is how the paper words it.
 
 The "planned" trajectory of a movement is the nominal minimum-jerk quintic from the
 previous target (at rest) to the new one in the movement time; errors are the
@@ -23,7 +25,7 @@ import dataclasses
 import math
 import time as _time
 from dataclasses import dataclass
-from typing import List
+
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -69,22 +71,34 @@ SINUSOID_B = [2.7365, 0.1174, 1.8830, 1.4415]
 @dataclass
 class CenterOut:
     movement_time_s: float = field(0.5, range=(0.1, 5.0), doc="duration of every out and return movement")
-    targets_m: List[List[float]] = field(CENTER_OUT_TARGETS, doc="ankle targets, trunk frame [m]")
-    ankle_rad: List[float] = field(CENTER_OUT_ANKLE, doc="ankle joint angle at each target [rad]")
+    targets_m: list[list[float]] = field(CENTER_OUT_TARGETS, doc="ankle targets, trunk frame [m]")
+    ankle_rad: list[float] = field(CENTER_OUT_ANKLE, doc="ankle joint angle at each target [rad]")
 
 
 @dataclass
 class Sinusoid:
     frequency_hz: float = field(1.0, range=(0.1, 5.0), doc="back-and-forth frequency")
     duration_s: float = field(10.0, range=(0.5, 600.0))
-    posture_a: List[float] = field(SINUSOID_A, doc="[hip pitch, hip roll, knee, ankle] rad")
-    posture_b: List[float] = field(SINUSOID_B)
+    posture_a: list[float] = field(SINUSOID_A, doc="[hip pitch, hip roll, knee, ankle] rad")
+    posture_b: list[float] = field(SINUSOID_B)
+
+
+#: Joint intervals [rad] that the authors' own random-target runs (out_rnd_m25…m60) cover:
+#: hip pitch, hip roll, knee, ankle (min and max of Llegq over those runs). The paper says
+#: "15 to 85 % of the joint range of motion", which these are for a walking-sized range
+#: (hip 132–181°, roll ±8°, knee 108–189°, ankle 79–123°), not for the soft limits of §2.5.
+AUTHORS_RANDOM_LOW = [2.44, -0.099, 2.10, 1.50]
+AUTHORS_RANDOM_HIGH = [3.035, 0.099, 3.09, 2.03]
 
 
 @dataclass
 class RandomTargets:
-    movement_times_s: List[float] = field([round(0.1 * k, 1) for k in range(1, 11)] + [1.0], doc="movement times")
+    movement_times_s: list[float] = field([0.1, 0.2, 0.25, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0],
+                                          doc="movement times (11, from 0.1 to 1.0 s; 0.25 as in the authors' runs)")
     movements_per_time: int = field(100, range=(1, 10000))
+    range_source: str = field("authors_runs", choices=("authors_runs", "soft_limits"),
+                              doc="authors_runs: the intervals of the authors' random runs; soft_limits: "
+                                  "range_fraction_low..high of the §2.5 joint range of motion")
     range_fraction_low: float = field(0.15, range=(0.0, 0.5))
     range_fraction_high: float = field(0.85, range=(0.5, 1.0))
     seed: int = field(0, range=(0, 2**31 - 1))
@@ -99,6 +113,7 @@ class ReachScenario:
     period_s: float = field(1e-3, range=(1e-4, 2e-3), doc="plant step = period of every block")
     muscle_substeps: int = field(0, range=(0, 100), doc="contractile-element substeps per period; 0 = MuscleBank default")
     force_distribution: str = field("as_built", choices=("as_built", "paper", "nnls"))
+    state_estimate_tau_s: float = field(0.01, range=(0.0, 0.1), doc="LPF time constant of the internal model's state estimate (as built 0.01)")
     trunk_height_m: float = field(1.5, range=(1.05, 3.0), doc="height of the welded trunk COM")
     hold_other_leg: bool = field(True, doc="plan the other leg to hold its initial posture")
     settle_s: float = field(0.0, range=(0.0, 5.0), doc="hold the initial posture this long before the first movement")
@@ -252,11 +267,19 @@ def feasible(q4: np.ndarray, leg: str) -> bool:
     return bool(np.all(np.asarray(mtu_lengths(q8)) >= mc.l_slack))
 
 
-def random_targets(scn: ReachScenario, n: int, rng: np.random.Generator) -> np.ndarray:
+def random_target_bounds(scn: ReachScenario):
+    """Per-joint sampling interval (low, high) of the moving leg's random targets [rad]."""
+    if scn.random.range_source == "authors_runs":
+        return np.array(AUTHORS_RANDOM_LOW), np.array(AUTHORS_RANDOM_HIGH)
     jl = joint_limits()
     sl = _leg_slice(scn.leg)
     lo = jl.q_min[sl] + scn.random.range_fraction_low * jl.range_of_motion[sl]
     hi = jl.q_min[sl] + scn.random.range_fraction_high * jl.range_of_motion[sl]
+    return lo, hi
+
+
+def random_targets(scn: ReachScenario, n: int, rng: np.random.Generator) -> np.ndarray:
+    lo, hi = random_target_bounds(scn)
     out = []
     while len(out) < n:
         q = rng.uniform(lo, hi)
@@ -287,6 +310,7 @@ def simulate(scn: ReachScenario, mv: Movements, progress=None, chunk: float = 0.
     fd = build_fixed_trunk(
         sched, period=scn.period_s, trunk_height=scn.trunk_height_m,
         muscle_substeps=scn.muscle_substeps or None, force_distribution=scn.force_distribution,
+        state_estimate_tau=scn.state_estimate_tau_s,
     )
     sim = Simulator(fd.diagram)
     ctx = sim.get_mutable_context()
@@ -299,7 +323,11 @@ def simulate(scn: ReachScenario, mv: Movements, progress=None, chunk: float = 0.
     t = 0.0
     while t < t_end - 1e-9:
         t = min(t + chunk, t_end)
-        sim.AdvanceTo(t)
+        try:
+            sim.AdvanceTo(t)
+        except RuntimeError as e:  # e.g. Drake's "Detected NaN in applied generalized force input port"
+            status, reason = "diverged", f"simulation stopped at t = {ctx.get_time():.3f} s: non-finite signal ({e})"
+            break
         x = fd.plant.GetPositions(fd.plant.GetMyContextFromRoot(ctx))
         q = x[fd.body.q_joint_index]
         if not np.all(np.isfinite(q)):
@@ -352,11 +380,13 @@ def center_out_metrics(mv: Movements, t, q_leg, leg: str) -> dict:
         rmse_cart.append(float(analysis.rmse(np.linalg.norm(p_act[m] - p_plan[m], axis=1), 0.0)))
         nrmse_path.append(analysis.path_nrmse(p_act[m], p_plan[m]))
     _, joint_rmse = evaluate_joint_errors(mv, t, q_leg, planned)
-    R, p = analysis.pearson(lengths, rmse_cart)
-    corr_j = {}
-    for k, j in enumerate(JOINTS):
-        rj, pj = analysis.pearson(lengths, joint_rmse[:, k])
-        corr_j[j] = {"R": rj, "p": pj}
+    R, p, corr_j = None, None, None
+    if len(lengths) >= 3:  # a correlation needs three movements
+        R, p = analysis.pearson(lengths, rmse_cart)
+        corr_j = {}
+        for k, j in enumerate(JOINTS):
+            rj, pj = analysis.pearson(lengths, joint_rmse[:, k])
+            corr_j[j] = {"R": rj, "p": pj}
     return {
         "end_deviation_max_m": float(np.max(ends)),
         "end_deviation_m": ends,
@@ -519,7 +549,7 @@ def run_study(scn: ReachScenario, out_dir, *, replay: bool = True, quiet: bool =
         summary.update(status=res["status"], reason=res["reason"], simulated_s=res["sim_s"], wall_s=res["wall_s"],
                        realtime_factor=res["sim_s"] / max(res["wall_s"], 1e-9), movements_completed=n_done,
                        movements_planned=len(mv.durations))
-        if n_done >= 3:
+        if n_done >= 1:
             metrics = (center_out_metrics if scn.study == "center-out" else sinusoid_metrics)(mv_done, t, q_leg, scn.leg)
         else:
             metrics = {}

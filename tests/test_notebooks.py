@@ -1,0 +1,18 @@
+"""Every notebook is executed in its short mode (WALKER_NOTEBOOK_SHORT=1); outputs are not stored."""
+import os
+from pathlib import Path
+
+import nbformat
+import pytest
+from nbclient import NotebookClient
+
+NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
+def test_notebook_runs_in_short_mode(path, tmp_path, monkeypatch):
+    monkeypatch.setenv("WALKER_NOTEBOOK_SHORT", "1")
+    nb = nbformat.read(path, as_version=4)
+    assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code"), "strip outputs before committing"
+    NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
+    assert (tmp_path / "movement_time_study.png").exists() or "movement_time" not in path.name
