@@ -74,20 +74,30 @@ class FixedTrunkDiagram:
         return d
 
 
-def build_fixed_trunk(schedule, *, period: float = 1e-3, trunk_height: float = 1.5, muscle_substeps: int | None = None,
-                      force_distribution: str = "as_built", log_period: float | None = None,
-                      state_estimate_tau: float = STATE_ESTIMATE_TAU) -> FixedTrunkDiagram:
-    """Fixed-trunk diagram driven by ``schedule``, a system with outputs ``target`` (24),
-    ``phase`` (2) and ``swing_mask`` (8) (see :class:`walker.experiments.reaching.MovementSchedule`).
+@dataclass
+class _Core:
+    """Blocks shared by every builder (internal)."""
 
-    ``period`` is the plant step and the period of every discrete block [s];
-    ``state_estimate_tau`` the time constant of the internal model's state estimate
-    (as built 0.01 s; 0 = undelayed by one period only).
+    joints: object
+    qdd: object
+    geometry: object
+    muscles: object
+    torques: object
+    planner: object
+    estimate: object
+    inv_dyn: object
+    dist: object
+    inv_mus: object
+    reflex: object
+
+
+def _add_core(builder, body, period, *, muscle_substeps, force_distribution, state_estimate_tau, state_estimate_x0=None) -> _Core:
+    """Musculoskeletal layer and swing-leg controller, wired around ``body.plant``.
+
+    Leaves unconnected: ``muscles.stimulation`` (the spinal output), the planner's
+    ``target``, ``phase`` and ``swing_mask``, and ``inverse_dynamics.base_state``.
     """
-    builder = DiagramBuilder()
-    body = body_mod.add_body(builder, time_step=period, fixed_trunk=True, trunk_position_model=(0.0, trunk_height, 0.0), ground=False)
     plant = body.plant
-
     joints = builder.AddNamedSystem("joint_state", body.joint_state_selector())
     builder.Connect(plant.get_state_output_port(), joints.get_input_port())
     nv = plant.num_velocities()
@@ -114,25 +124,17 @@ def build_fixed_trunk(schedule, *, period: float = 1e-3, trunk_height: float = 1
     builder.Connect(total.get_output_port(), to_plant.get_input_port())
     builder.Connect(to_plant.get_output_port(), plant.get_applied_generalized_force_input_port())
 
-    # supraspinal: schedule -> planner -> internal model
-    sched = builder.AddNamedSystem("schedule", schedule)
     planner = builder.AddNamedSystem("planner", MinimumJerkPlanner(period=period))
     builder.Connect(joints.get_output_port(), planner.GetInputPort("joint_state"))
     builder.Connect(qdd.get_output_port(), planner.GetInputPort("joint_acceleration"))
-    for name in ("target", "phase", "swing_mask"):
-        builder.Connect(sched.GetOutputPort(name), planner.GetInputPort(name))
 
-    estimate = builder.AddNamedSystem("state_estimate", low_pass_filter(state_estimate_tau, 2 * N_JOINTS, period))
+    estimate = builder.AddNamedSystem("state_estimate", low_pass_filter(state_estimate_tau, 2 * N_JOINTS, period, state_estimate_x0))
     builder.Connect(joints.get_output_port(), estimate.get_input_port())
-    base = builder.AddNamedSystem(
-        "trunk_state", ConstantVectorSource(np.array([0.0, trunk_height, 0.0] + [0.0] * 9))
-    )
     ctrl_plant, ctrl = body_mod.make_controller_plant()
     inv_dyn = builder.AddNamedSystem(
         "inverse_dynamics", InverseDynamics(ctrl_plant, ctrl.q_joint_index, ctrl.v_joint_index, ctrl.trunk, body_mod.R_WM)
     )
     builder.Connect(estimate.get_output_port(), inv_dyn.GetInputPort("joint_state"))
-    builder.Connect(base.get_output_port(), inv_dyn.GetInputPort("base_state"))
     builder.Connect(planner.GetOutputPort("desired_acceleration"), inv_dyn.GetInputPort("desired_acceleration"))
     dist = builder.AddNamedSystem("force_distribution", ForceDistribution(force_distribution))
     builder.Connect(inv_dyn.GetOutputPort("joint_torque"), dist.GetInputPort("joint_torque"))
@@ -142,30 +144,192 @@ def build_fixed_trunk(schedule, *, period: float = 1e-3, trunk_height: float = 1
     for name in ("force_length", "force_velocity", "fiber_length"):
         builder.Connect(muscles.GetOutputPort(name), inv_mus.GetInputPort(name))
 
-    # spinal: stretch reflex of the swing leg
     reflex = builder.AddNamedSystem("stretch_reflex", StretchReflex(period=period))
     builder.Connect(inv_mus.GetOutputPort("descending_command"), reflex.GetInputPort("descending_command"))
     builder.Connect(muscles.GetOutputPort("fiber_length"), reflex.GetInputPort("fiber_length"))
     builder.Connect(muscles.GetOutputPort("fiber_velocity"), reflex.GetInputPort("fiber_velocity"))
-    builder.Connect(reflex.GetOutputPort("stimulation"), muscles.GetInputPort("stimulation"))
+    return _Core(joints, qdd, geometry, muscles, torques, planner, estimate, inv_dyn, dist, inv_mus, reflex)
 
-    lp = period if log_period is None else log_period
-    loggers = {
-        "joint_state": LogVectorOutput(joints.get_output_port(), builder, lp),
-        "desired_acceleration": LogVectorOutput(planner.GetOutputPort("desired_acceleration"), builder, lp),
-        "target": LogVectorOutput(sched.GetOutputPort("target"), builder, lp),
-        "desired_torque": LogVectorOutput(inv_dyn.GetOutputPort("joint_torque"), builder, lp),
-        "muscle_torque": LogVectorOutput(torques.GetOutputPort("joint_torque"), builder, lp),
-        "descending_command": LogVectorOutput(inv_mus.GetOutputPort("descending_command"), builder, lp),
-        "stimulation": LogVectorOutput(reflex.GetOutputPort("stimulation"), builder, lp),
-        "muscle_force": LogVectorOutput(muscles.GetOutputPort("force"), builder, lp),
-        "activation": LogVectorOutput(muscles.GetOutputPort("activation"), builder, lp),
-    }
-    for name, lg in loggers.items():
+
+def _log(builder, ports: dict, period: float) -> dict:
+    loggers = {}
+    for name, port in ports.items():
+        lg = LogVectorOutput(port, builder, period)
         lg.set_name(f"log_{name}")
+        loggers[name] = lg
+    return loggers
+
+
+def build_fixed_trunk(schedule, *, period: float = 1e-3, trunk_height: float = 1.5, muscle_substeps: int | None = None,
+                      force_distribution: str = "as_built", log_period: float | None = None,
+                      state_estimate_tau: float = STATE_ESTIMATE_TAU) -> FixedTrunkDiagram:
+    """Fixed-trunk diagram driven by ``schedule``, a system with outputs ``target`` (24),
+    ``phase`` (2) and ``swing_mask`` (8) (see :class:`walker.experiments.reaching.MovementSchedule`).
+
+    ``period`` is the plant step and the period of every discrete block [s];
+    ``state_estimate_tau`` the time constant of the internal model's state estimate
+    (as built 0.01 s; 0 = undelayed by one period only).
+    """
+    builder = DiagramBuilder()
+    body = body_mod.add_body(builder, time_step=period, fixed_trunk=True, trunk_position_model=(0.0, trunk_height, 0.0), ground=False)
+    core = _add_core(builder, body, period, muscle_substeps=muscle_substeps, force_distribution=force_distribution,
+                     state_estimate_tau=state_estimate_tau)
+    sched = builder.AddNamedSystem("schedule", schedule)
+    for name in ("target", "phase", "swing_mask"):
+        builder.Connect(sched.GetOutputPort(name), core.planner.GetInputPort(name))
+    base = builder.AddNamedSystem("trunk_state", ConstantVectorSource(np.array([0.0, trunk_height, 0.0] + [0.0] * 9)))
+    builder.Connect(base.get_output_port(), core.inv_dyn.GetInputPort("base_state"))
+    # spinal: both legs under the swing stretch reflex
+    builder.Connect(core.reflex.GetOutputPort("stimulation"), core.muscles.GetInputPort("stimulation"))
+
+    loggers = _log(builder, {
+        "joint_state": core.joints.get_output_port(),
+        "desired_acceleration": core.planner.GetOutputPort("desired_acceleration"),
+        "target": sched.GetOutputPort("target"),
+        "desired_torque": core.inv_dyn.GetOutputPort("joint_torque"),
+        "muscle_torque": core.torques.GetOutputPort("joint_torque"),
+        "descending_command": core.inv_mus.GetOutputPort("descending_command"),
+        "stimulation": core.reflex.GetOutputPort("stimulation"),
+        "muscle_force": core.muscles.GetOutputPort("force"),
+        "activation": core.muscles.GetOutputPort("activation"),
+    }, period if log_period is None else log_period)
     diagram = builder.Build()
     diagram.set_name("fixed_trunk_walker")
-    return FixedTrunkDiagram(diagram, body, plant, muscles, reflex, planner, inv_mus, estimate, loggers, period, trunk_height)
+    return FixedTrunkDiagram(diagram, body, body.plant, core.muscles, core.reflex, core.planner, core.inv_mus, core.estimate,
+                             loggers, period, trunk_height)
+
+
+@dataclass
+class WalkerDiagram:
+    """The walking diagram and the handles to set, run and read it (see :func:`build_walker`)."""
+
+    diagram: object
+    body: object
+    plant: object
+    core: _Core
+    fsm: object
+    balance: object
+    loggers: dict
+    period: float
+
+    def initialize(self, context, *, reflex_filters: str = "as_built"):
+        """The walking initial state of MODEL_SPEC §2.9: mid-stride at 1.3 m/s, left foot down.
+
+        ``reflex_filters``: ``"as_built"`` starts the stretch-reflex LPF(u) at the recorded
+        ``init_des_left/right`` (an older formula, §2.9), ``"settled"`` at u(0).
+        """
+        from pydrake.math import RotationMatrix
+
+        from .params import initial_joint_angles, mat_file, raw
+
+        ic = raw()["initial_conditions"]
+        tr = ic["trunk"]
+        q0 = initial_joint_angles()
+        pc = self.plant.GetMyMutableContextFromRoot(context)
+        self.body.set_joint_state(pc, q0, np.zeros(N_JOINTS))
+        R = RotationMatrix.MakeYRotation(tr["qY0"]) @ RotationMatrix.MakeZRotation(tr["qP0"]) @ RotationMatrix.MakeXRotation(tr["qR0"])
+        self.body.set_trunk_state(pc, tr["position_m"], R, tr["velocity_m_s"], tr["angular_velocity_world_rad_s"])
+        mc = self.core.muscles.GetMyMutableContextFromRoot(context)
+        self.core.muscles.set_initial_state(mc, mtu_lengths(q0))
+        l_ce0 = self.core.muscles.GetOutputPort("fiber_length").Eval(mc)
+        v_ce0 = self.core.muscles.GetOutputPort("fiber_velocity").Eval(mc)
+        if reflex_filters == "as_built":
+            u0 = np.concatenate([mat_file("init_des_left"), mat_file("init_des_right")])
+        elif reflex_filters == "settled":
+            u0 = self.core.inv_mus.GetOutputPort("descending_command").Eval(self.core.inv_mus.GetMyContextFromRoot(context))
+        else:
+            raise ValueError(f"reflex_filters must be 'as_built' or 'settled', got {reflex_filters!r}")
+        self.core.reflex.set_initial_state(self.core.reflex.GetMyMutableContextFromRoot(context), u0, l_ce0, v_ce0)
+
+
+#: period of the stance-reflex transport delays [s]: divides 2.5 ms (MODEL_SPEC §4.1)
+DELAY_PERIOD = 5e-4
+
+
+def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_substeps: int | None = None,
+                 force_distribution: str = "as_built", params=None, log_period: float | None = None,
+                 state_estimate_start: str = "as_built") -> WalkerDiagram:
+    """The walking model (MODEL_SPEC §1.2): free body on the ground, spinal and supraspinal layers.
+
+    Signal flow in addition to :func:`build_fixed_trunk`::
+
+        plant.state ─► Vestibular ─► LPF/DER ─► body sensors (13), world sensors (12)
+        plant.state ─► ContactSensor ─► GaitStateMachine ─► phase, swing mask, left_stance, early
+        body sensors, FSM ─► BalanceControl ─► swing-leg targets ─► MinimumJerkPlanner
+        world sensors ─► InverseDynamics.base_state (trunk pose and velocity)
+        muscle F, l_ce, body sensors ─► transport delays ─► StanceReflexes (left, right)
+        StanceReflexes, StretchReflex, left_stance ─► LegSelector ─► MuscleBank
+
+    ``period``: plant and block period [s]; the stance-reflex delays run at 0.5 ms so that
+    2.5/5/10/17.5 ms are exact, with the one-period latency of the 1-ms consumer budgeted.
+    ``state_estimate_start``: ``"as_built"`` starts the internal model's q̂ at
+    ``init_q_del`` with channels 7–8 (right knee, ankle) at 0 and q̂̇ = 0 (§2.9, §8 item 9),
+    ``"settled"`` at q(0).
+    """
+    from .gait import BalanceControl, ContactSensor, GaitStateMachine, add_vestibular
+    from .params import initial_joint_angles, mat_file
+    from .stance import LegSelector, add_stance_reflexes
+
+    if contact_solver not in ("tamsi", "sap", "similar", "lagged"):
+        raise ValueError(f"contact_solver must be one of tamsi, sap, similar, lagged; got {contact_solver!r}")
+    if state_estimate_start == "as_built":
+        x0 = np.concatenate([mat_file("init_q_del"), np.zeros(N_JOINTS)])
+        x0[6:8] = 0.0
+    elif state_estimate_start == "settled":
+        x0 = np.concatenate([initial_joint_angles(), np.zeros(N_JOINTS)])
+    else:
+        raise ValueError(f"state_estimate_start must be 'as_built' or 'settled', got {state_estimate_start!r}")
+    ratio = period / DELAY_PERIOD
+    if abs(ratio - round(ratio)) > 1e-9:
+        raise ValueError(f"period {period} s must be a whole multiple of the 0.5 ms stance-delay period")
+
+    builder = DiagramBuilder()
+    body = body_mod.add_body(builder, time_step=period, fixed_trunk=False, ground=True, contact_approximation=contact_solver)
+    core = _add_core(builder, body, period, muscle_substeps=muscle_substeps, force_distribution=force_distribution,
+                     state_estimate_tau=STATE_ESTIMATE_TAU, state_estimate_x0=x0)
+    vest = add_vestibular(builder, body, period)
+    builder.Connect(vest.world_sensors, core.inv_dyn.GetInputPort("base_state"))
+    contact = builder.AddNamedSystem("contact_sensor", ContactSensor(body))
+    builder.Connect(body.plant.get_state_output_port(), contact.GetInputPort("state"))
+    fsm = builder.AddNamedSystem("gait_state_machine", GaitStateMachine(period))
+    builder.Connect(contact.GetOutputPort("contact"), fsm.GetInputPort("contact"))
+    balance = builder.AddNamedSystem("balance_control", BalanceControl(period, params=params))
+    builder.Connect(vest.body_sensors, balance.GetInputPort("body_sensors"))
+    builder.Connect(fsm.GetOutputPort("left_stance"), balance.GetInputPort("left_stance"))
+    builder.Connect(fsm.GetOutputPort("early"), balance.GetInputPort("early"))
+    builder.Connect(balance.GetOutputPort("target"), core.planner.GetInputPort("target"))
+    builder.Connect(fsm.GetOutputPort("phase"), core.planner.GetInputPort("phase"))
+    builder.Connect(fsm.GetOutputPort("swing_mask"), core.planner.GetInputPort("swing_mask"))
+
+    budget = int(round(period / DELAY_PERIOD))
+    stance = {}
+    for leg in ("left", "right"):
+        stance[leg] = add_stance_reflexes(
+            builder, leg, DELAY_PERIOD, muscle_force=core.muscles.GetOutputPort("force"),
+            fiber_length=core.muscles.GetOutputPort("fiber_length"), body_sensors=vest.body_sensors,
+            swing_stimulation=core.reflex.GetOutputPort("stimulation"), params=params, latency_budget_periods=budget,
+        )
+        stance[leg].reflex.set_name(f"stance_reflexes_{leg}")
+    selector = builder.AddNamedSystem("leg_selector", LegSelector())
+    builder.Connect(stance["left"].reflex.GetOutputPort("stimulation"), selector.GetInputPort("stance_stimulation_left"))
+    builder.Connect(stance["right"].reflex.GetOutputPort("stimulation"), selector.GetInputPort("stance_stimulation_right"))
+    builder.Connect(core.reflex.GetOutputPort("stimulation"), selector.GetInputPort("swing_stimulation"))
+    builder.Connect(fsm.GetOutputPort("left_stance"), selector.GetInputPort("left_stance"))
+    builder.Connect(selector.GetOutputPort("stimulation"), core.muscles.GetInputPort("stimulation"))
+
+    loggers = _log(builder, {
+        "plant_state": body.plant.get_state_output_port(),
+        "contact": contact.GetOutputPort("contact"),
+        "fsm_state": fsm.GetOutputPort("state"),
+        "target": balance.GetOutputPort("target"),
+        "desired_acceleration": core.planner.GetOutputPort("desired_acceleration"),
+        "stimulation": selector.GetOutputPort("stimulation"),
+        "muscle_force": core.muscles.GetOutputPort("force"),
+        "body_sensors": vest.body_sensors,
+    }, period if log_period is None else log_period)
+    diagram = builder.Build()
+    diagram.set_name("walker")
+    return WalkerDiagram(diagram, body, body.plant, core, fsm, balance, loggers, period)
 
 
 def write_diagrams(out_dir) -> list:
