@@ -127,3 +127,28 @@ def test_inverse_muscle_model_floors_and_command():
 def test_inverse_dynamics_feedthrough(inv_dyn):
     out = inv_dyn.GetOutputPort("joint_torque").get_index()
     assert all(inv_dyn.HasDirectFeedthrough(i, out) for i in range(inv_dyn.num_input_ports()))
+
+
+def test_inverse_dynamics_base_state_matches_drake_pose_setters(inv_dyn):
+    """The compiled trunk-pose writer equals Drake's SetFreeBodyPose/SpatialVelocity."""
+    from pydrake.math import RigidTransform, RotationMatrix
+    from pydrake.multibody.math import SpatialVelocity
+
+    base = np.array([0.1, 1.3, -0.05, 1.2, 0.1, -0.2, 0.03, -0.02, 0.1, -0.01, 0.02, -0.17])
+    inv_dyn._base_key = None
+    inv_dyn._set_base(base)
+    plant = inv_dyn._plant
+    plant_ctx = plant.CreateDefaultContext()
+    a, b, c = base[9:]
+    R_MB = RotationMatrix.MakeXRotation(a) @ RotationMatrix.MakeYRotation(b) @ RotationMatrix.MakeZRotation(c)
+    Rwm = R_WM.matrix()
+    plant.SetFreeBodyPose(plant_ctx, inv_dyn._trunk, RigidTransform(R_WM @ R_MB, Rwm @ base[:3]))
+    plant.SetFreeBodySpatialVelocity(plant_ctx, inv_dyn._trunk, SpatialVelocity(Rwm @ base[6:9], Rwm @ base[3:6]))
+    x_ref = plant.GetPositionsAndVelocities(plant_ctx)
+    fl = slice(inv_dyn._iq, inv_dyn._iq + 7)
+    q_ref, q_got = x_ref[fl], inv_dyn._x[fl]
+    q_got = q_got if np.dot(q_ref[:4], q_got[:4]) > 0 else np.concatenate([-q_got[:4], q_got[4:]])
+    np.testing.assert_allclose(q_got, q_ref, atol=1e-12)
+    nq = plant.num_positions()
+    fv = slice(nq + inv_dyn._iv, nq + inv_dyn._iv + 6)
+    np.testing.assert_allclose(inv_dyn._x[fv], x_ref[fv], atol=1e-12)

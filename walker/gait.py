@@ -23,7 +23,7 @@ from pydrake.systems.primitives import Multiplexer
 from .body import FOOT_CONTACT_POINTS, R_WM, Body
 from .filters import filtered_derivative, low_pass_filter, lowpass_coefficient
 from .params import JOINTS, LEGS, N_JOINTS, N_JOINTS_LEG, joint_index, mat_file, raw, reflex_parameters
-from .sensors import body_frame_sensors, euler_xyz_intrinsic
+from .sensors import body_frame_sensors, euler_xyz_intrinsic, raw_sensors, sphere_heights_kernel  # noqa: F401
 
 _CONTROL = raw()["control"]
 _FSM = _CONTROL["fsm"]
@@ -352,10 +352,8 @@ class Vestibular(LeafSystem):
         R_MT = RT @ X_WT.rotation().matrix()
         p_HL, p_HR = (RT @ f.CalcPoseInWorld(ctx).translation() for f in self._hips)
         p_AL, p_AR = (RT @ f.CalcPoseInWorld(ctx).translation() for f in self._ankles)
-        out = np.empty(N_BODY_RAW + N_WORLD)
-        out[:N_BODY_RAW] = body_frame_sensors(p_T, v_T, p_HL, p_HR, p_AL, p_AR)
-        out[N_BODY_RAW:] = np.concatenate([p_T, v_T, w_T, euler_xyz_intrinsic(R_MT)])
-        return out
+        # compiled form of body_frame_sensors + euler_xyz_intrinsic (walker.sensors)
+        return raw_sensors(p_T, v_T, w_T, R_MT, p_HL, p_HR, p_AL, p_AR)
 
     def _CalcRaw(self, context, value):
         value.get_mutable_value()[:] = self.sensors(self.state_port.Eval(context))
@@ -464,12 +462,10 @@ class ContactSensor(LeafSystem):
     def sphere_heights(self, x) -> np.ndarray:
         """2×4 sphere-centre heights above the ground [m] (model y) for plant state ``x``."""
         self._plant.SetPositions(self._ctx, np.asarray(x)[: self._nq])
-        out = np.empty((2, 4))
-        for i, f in enumerate(self._feet):
-            X = f.CalcPoseInWorld(self._ctx)
-            # Drake world z = model y (body.R_WM)
-            out[i] = (X.rotation().matrix()[2] @ self._points) + X.translation()[2] - self._ground
-        return out
+        XL, XR = (f.CalcPoseInWorld(self._ctx) for f in self._feet)
+        # Drake world z = model y (body.R_WM)
+        return sphere_heights_kernel(XL.rotation().matrix(), XL.translation(), XR.rotation().matrix(), XR.translation(),
+                                     self._points, self._ground)
 
     def flags(self, x) -> np.ndarray:
         """[left, right] contact flags for plant state ``x``."""

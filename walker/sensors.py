@@ -82,3 +82,58 @@ def body_frame_sensors(p_T, v_T, p_HL, p_HR, p_AL, p_AR) -> np.ndarray:
             [sag, lat],
         ]
     )
+
+
+# ----------------------------------------------------------------------------------------
+# Compiled kernel (same formulas, scalar code): what the Vestibular block calls every period.
+# tests/test_walking_blocks.py checks it against the readable functions above.
+# ----------------------------------------------------------------------------------------
+from numba import njit  # noqa: E402
+
+
+@njit(cache=True)
+def raw_sensors(p_T, v_T, w_T, R_MT, p_HL, p_HR, p_AL, p_AR):
+    """``[d_L(3), d_R(3), v_h(3), TrunkRot_sag, TrunkRot_lat, p_T(3), v_T(3), ω_T(3), EulerXYZ(3)]`` (23)."""
+    out = np.empty(23)
+    dx, dz = p_HR[0] - p_HL[0], p_HR[2] - p_HL[2]
+    nrm = np.sqrt(dx * dx + dz * dz)
+    zx, zz = dx / nrm, dz / nrm
+    # x_h = y × z_h = (z_z, 0, −z_x); rows of R_h: x_h, y, z_h
+    xx, xz = zz, -zx
+
+    def h(v0, v1, v2):
+        return xx * v0 + xz * v2, v1, zx * v0 + zz * v2
+
+    for k, pA in enumerate((p_AL, p_AR)):
+        a, b, c = h(p_T[0] - pA[0], p_T[1] - pA[1], p_T[2] - pA[2])
+        out[3 * k], out[3 * k + 1], out[3 * k + 2] = a, b, c
+    out[6], out[7], out[8] = h(v_T[0], v_T[1], v_T[2])
+    # pitch: n = R_h (p_T − mid-hip), n_z := 0
+    n0, n1, _ = h(p_T[0] - 0.5 * (p_HL[0] + p_HR[0]), p_T[1] - 0.5 * (p_HL[1] + p_HR[1]), p_T[2] - 0.5 * (p_HL[2] + p_HR[2]))
+    nn = np.sqrt(n0 * n0 + n1 * n1)
+    ny = min(max(n1 / nn, -1.0), 1.0)
+    out[9] = -(1.0 if n0 >= 0.0 else -1.0) * np.arccos(ny)
+    m0, m1, m2 = h(p_HR[0] - p_HL[0], p_HR[1] - p_HL[1], p_HR[2] - p_HL[2])
+    mm = np.sqrt(m0 * m0 + m1 * m1 + m2 * m2)
+    mz = min(max(m2 / mm, -1.0), 1.0)
+    out[10] = -(1.0 if m1 / mm >= 0.0 else -1.0) * np.arccos(mz)
+    for i in range(3):
+        out[11 + i] = p_T[i]
+        out[14 + i] = v_T[i]
+        out[17 + i] = w_T[i]
+    out[20] = np.arctan2(-R_MT[1, 2], R_MT[2, 2])
+    out[21] = np.arcsin(min(max(R_MT[0, 2], -1.0), 1.0))
+    out[22] = np.arctan2(-R_MT[0, 1], R_MT[0, 0])
+    return out
+
+
+@njit(cache=True)
+def sphere_heights_kernel(R_WF_left, p_WF_left, R_WF_right, p_WF_right, points, ground):
+    """2×4 sphere-centre heights (Drake world z = model y) of the foot points ``points`` (3×4, foot frame)."""
+    out = np.empty((2, 4))
+    for i in range(2):
+        R = R_WF_left if i == 0 else R_WF_right
+        p = p_WF_left if i == 0 else p_WF_right
+        for k in range(4):
+            out[i, k] = R[2, 0] * points[0, k] + R[2, 1] * points[1, k] + R[2, 2] * points[2, k] + p[2] - ground
+    return out

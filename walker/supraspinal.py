@@ -85,6 +85,44 @@ class MinimumJerkPlanner(LeafSystem):
             minjerk.commanded_acceleration(s_next, mask, float(duration), ACCEL_LIMIT))
 
 
+@njit(cache=True)
+def _base_state_into(x, base12, R_WM, iq, iv):
+    """Write the floating trunk's quaternion, position, ω and v (Drake world) into ``x``.
+
+    ``base12`` (model axes): position, linear velocity, angular velocity, intrinsic X-Y-Z Euler
+    angles (R_MB = Rx(a) Ry(b) Rz(c)).
+    """
+    a, b, c = base12[9], base12[10], base12[11]
+    ca, sa, cb, sb, cc, sc = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(c), np.sin(c)
+    R_MB = np.array([
+        [cb * cc, -cb * sc, sb],
+        [ca * sc + sa * sb * cc, ca * cc - sa * sb * sc, -sa * cb],
+        [sa * sc - ca * sb * cc, sa * cc + ca * sb * sc, ca * cb],
+    ])
+    R = R_WM @ R_MB
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    if tr > 0:
+        s = np.sqrt(tr + 1.0) * 2
+        w, qx, qy, qz = 0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2]) * 2
+        w, qx, qy, qz = (R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s
+    elif R[1, 1] > R[2, 2]:
+        s = np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2]) * 2
+        w, qx, qy, qz = (R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s
+    else:
+        s = np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1]) * 2
+        w, qx, qy, qz = (R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s
+    x[iq], x[iq + 1], x[iq + 2], x[iq + 3] = w, qx, qy, qz
+    p = R_WM @ base12[0:3]
+    v = R_WM @ base12[3:6]
+    om = R_WM @ base12[6:9]
+    for i in range(3):
+        x[iq + 4 + i] = p[i]
+        x[iv + i] = om[i]
+        x[iv + 3 + i] = v[i]
+
+
 class InverseDynamics(LeafSystem):
     """Joint torques that realise the desired accelerations (MODEL_SPEC §6.5, paper eq. 11).
 
@@ -118,23 +156,21 @@ class InverseDynamics(LeafSystem):
         self._vdot = np.zeros(controller_plant.num_velocities())
         self._nq = controller_plant.num_positions()
         self._base_key = None
+        self._R_WM_np = R_WM.matrix()
+        self._iq = trunk_body.floating_positions_start()
+        self._iv = trunk_body.floating_velocities_start_in_v()
+        self._x = controller_plant.GetPositionsAndVelocities(self._ctx).copy()
         self.joint_state_port = self.DeclareVectorInputPort("joint_state", 2 * N_JOINTS)
         self.base_state_port = self.DeclareVectorInputPort("base_state", 12)
         self.desired_acceleration_port = self.DeclareVectorInputPort("desired_acceleration", N_JOINTS)
         self.joint_torque_port = self.DeclareVectorOutputPort("joint_torque", N_JOINTS, self._CalcTorque)
 
     def _set_base(self, base12) -> None:
-        """Pose and velocity of the trunk (base) in the controller plant; recomputed only on change."""
+        """Pose and velocity of the trunk (base) in the controller plant's state vector."""
         key = base12.tobytes()
         if key == self._base_key:
             return
-        p, v, w, euler = base12[0:3], base12[3:6], base12[6:9], base12[9:12]
-        R_MB = RotationMatrix.MakeXRotation(euler[0]).multiply(RotationMatrix.MakeYRotation(euler[1])).multiply(
-            RotationMatrix.MakeZRotation(euler[2]))
-        Rwm = self._R_WM.matrix()
-        self._plant.SetFreeBodyPose(self._ctx, self._trunk, RigidTransform(self._R_WM.multiply(R_MB), Rwm @ p))
-        self._plant.SetFreeBodySpatialVelocity(self._ctx, self._trunk, SpatialVelocity(Rwm @ w, Rwm @ v))
-        self._x = self._plant.GetPositionsAndVelocities(self._ctx).copy()
+        _base_state_into(self._x, base12, self._R_WM_np, self._iq, self._nq + self._iv)
         self._base_key = key
 
     def torque(self, q8, qd8, base12, qdd8) -> np.ndarray:

@@ -1,0 +1,481 @@
+"""What ``walker tune`` minimises: the paper's walking cost and two cheap objectives.
+
+An :class:`Objective` knows its scenario schema (a typed dataclass of
+:mod:`walker.scenario`), its named parameter groups and how to evaluate one scenario::
+
+    objective.evaluate(scenario) -> EvalResult(cost, fell, fall_time, info)
+
+It is pickled to every worker together with a plain scenario instance, so it holds
+nothing but its (typed, YAML-able) cost configuration ``objective.config``. The
+registry :data:`OBJECTIVES` maps a name to its class:
+
+* ``walking`` (:class:`WalkingObjective`) -- paper eq. 22-23, on
+  ``walker.experiments.walking`` (imported lazily; its contract is in the class docstring);
+* ``reach`` (:class:`ReachObjective`) -- nRMSE of a short fixed-trunk reaching study
+  (:mod:`walker.experiments.reaching`): a real Drake simulation of about a second, for tests
+  and throughput benchmarks;
+* ``quadratic`` (:class:`QuadraticObjective`) -- an analytic bowl with a known optimum and
+  scripted faults (raise, NaN, hang, freeze, worker exit), no Drake.
+
+The paper's cost (Ramadan et al. 2022, "Parameters and tuning", eq. 22)
+
+.. math::
+
+    J = \\begin{cases} 2c_0 - x_\\mathrm{fall} & \\text{if the model falls} \\\\
+                      c_0 + d_\\mathrm{steady} & \\text{otherwise} \\end{cases}, \\qquad c_0 = 10^3
+
+is the pure function :func:`paper_cost`; ``d_steady`` (eq. 23, MODEL_SPEC §7.4 "CMA Data")
+is :func:`d_steady`. Every failed evaluation (exception, NaN cost, time limit, dead worker)
+gets :attr:`Objective.fail_cost` = 2c₀, the cost of a fall at x = 0.
+"""
+
+import math
+import os
+import time
+from dataclasses import dataclass
+from dataclasses import field as dc_field
+
+import numpy as np
+
+from .params import DATA_DIR
+from .scenario import field
+
+#: paper eq. 22 normalisation constant c₀
+C0 = 1e3
+#: the cost of any failed evaluation: a fall after 0 m
+FAIL_COST = 2 * C0
+#: marker order of MODEL_SPEC §7.4 ("CMA Data"); positions are taken relative to ``Ball_R``
+MARKERS = ("Ball_R", "ankle_R", "hip_R", "trunk_COM", "hip_L", "Ball_L", "ankle_L")
+#: paper eq. 23 sums over j = n-2 … n: three intervals between the last four left heel strikes
+STEADY_INTERVALS = 3
+#: walker's choice (the paper is silent): each interval missing from d_steady because the model
+#: took fewer left steps than needed (e.g. it stood still) costs this many metres, so that
+#: standing (c0 + 3 x 50) ranks between every steady gait and every fall
+MISSING_INTERVAL_M = 50.0
+
+
+# ------------------------------------------------------------------ the paper's cost
+def d_steady(marker_samples, intervals: int = STEADY_INTERVALS, norm: str = "abs") -> float:
+    """Steadiness of the gait, paper eq. 23 / MODEL_SPEC §7.4.
+
+    .. math::
+
+        d_\\mathrm{steady} = \\sum_{j=n-m+1}^{n} \\sum_{i} \\lvert p_i(\\mathrm{HS}_j) - p_i(\\mathrm{HS}_{j-1}) \\rvert,
+        \\qquad p_i = x_i - x_\\mathrm{Ball\\_R}
+
+    Args:
+        marker_samples: (k, 7, 3) marker positions [m] at the k left heel strikes, in the
+            order of :data:`MARKERS` (world or any frame; they are taken relative to marker 0,
+            ``Ball_R``, here, so already-relative samples give the same value).
+        intervals: m, the number of most recent heel-strike intervals summed (paper: 3);
+            fewer are used if fewer than m + 1 samples exist.
+        norm: ``"abs"`` sums the absolute coordinate differences (Σ|Δ| as the "CMA Data"
+            block does element-wise); ``"euclidean"`` sums the 3-D distances per marker.
+
+    Returns:
+        d_steady [m]; 0 for fewer than two samples.
+    """
+    p = np.asarray(marker_samples, float)
+    if p.ndim != 3 or p.shape[1:] != (len(MARKERS), 3):
+        raise ValueError(f"marker samples must have shape (k, {len(MARKERS)}, 3), got {p.shape}")
+    if norm not in ("abs", "euclidean"):
+        raise ValueError(f"norm must be 'abs' or 'euclidean', got {norm!r}")
+    rel = p - p[:, :1, :]
+    m = min(int(intervals), len(rel) - 1)
+    if m <= 0:
+        return 0.0
+    diff = rel[-m:] - rel[-m - 1:-1]
+    if norm == "abs":
+        return float(np.abs(diff).sum())
+    return float(np.linalg.norm(diff, axis=2).sum())
+
+
+def paper_cost(fell: bool, fall_distance: float, marker_samples, *, c0: float = C0, intervals: int = STEADY_INTERVALS,
+               norm: str = "abs", missing_interval_m: float = MISSING_INTERVAL_M) -> float:
+    """Paper eq. 22: ``2 c0 - x_fall`` after a fall, else ``c0 + d_steady``.
+
+    Args:
+        fell: the model fell (MODEL_SPEC §2.8 stop conditions).
+        fall_distance: x_fall, the forward distance travelled [m] (used only if ``fell``).
+        marker_samples: (k, 7, 3) markers at the left heel strikes (see :func:`d_steady`).
+        missing_interval_m: added per interval that :func:`d_steady` could not use because
+            fewer than ``intervals + 1`` left heel strikes happened (walker's choice; the
+            paper is silent). 0 reproduces a bare eq. 22-23.
+    """
+    if fell:
+        return float(2 * c0 - fall_distance)
+    p = np.asarray(marker_samples, float).reshape(-1, len(MARKERS), 3)
+    missing = max(int(intervals) - max(len(p) - 1, 0), 0)
+    return float(c0 + d_steady(p, intervals, norm) + missing_interval_m * missing)
+
+
+def mean_stride(t, angles, heel_strikes, strides: int, samples: int = 100) -> np.ndarray:
+    """Mean of the last ``strides`` strides between consecutive heel strikes, each resampled
+    at ``samples`` points from 0 to 99 % of the stride: (samples, n_signals), or an empty
+    array if fewer than two heel strikes are inside ``t``."""
+    t = np.asarray(t, float)
+    angles = np.asarray(angles, float).reshape(len(t), -1)
+    hs = np.asarray([h for h in np.asarray(heel_strikes, float).ravel() if t[0] <= h <= t[-1]])
+    if len(hs) < 2:
+        return np.zeros((0, angles.shape[1]))
+    hs = hs[-(strides + 1):]
+    curves = []
+    for a, b in zip(hs[:-1], hs[1:]):
+        tt = a + (b - a) * np.arange(samples) / samples
+        curves.append(np.column_stack([np.interp(tt, t, angles[:, k]) for k in range(angles.shape[1])]))
+    return np.mean(curves, axis=0)
+
+
+def human_reference_stride() -> np.ndarray:
+    """Mean human stride (100, 3): left hip, knee, ankle [rad, Geyer convention] from heel strike.
+
+    Columns 1-3 of ``walker/data/myoassist_ref_kinematics_radians.csv`` (MyoAssist,
+    Apache-2.0; ``shared/reference/gait/README.md``).
+    """
+    ref = np.loadtxt(DATA_DIR / "myoassist_ref_kinematics_radians.csv", delimiter=",")
+    return ref[:, 1:4]
+
+
+# ------------------------------------------------------------------ objective interface
+@dataclass
+class EvalResult:
+    """One evaluation: ``cost`` (lower is better), whether and when [s] the model fell, and
+    a JSON-able ``info`` dict written to ``evaluations.jsonl``."""
+
+    cost: float
+    fell: bool = False
+    fall_time: float | None = None
+    info: dict = dc_field(default_factory=dict)
+
+
+class Objective:
+    """Base class: a scenario schema, parameter groups, a cost configuration and ``evaluate``.
+
+    Subclasses set:
+
+    * ``name``, ``description``;
+    * ``schema`` -- the scenario dataclass (a property where the import is heavy);
+    * ``Config`` -- a typed dataclass of cost options (``--cost KEY=VALUE``) or None;
+    * ``groups`` -- ``{group: (dotted field or prefix, ...)}``: names accepted by ``--params``
+      besides the fields themselves (any nested dataclass field is a group too);
+    * ``default_params`` -- what is tuned when ``--params`` is not given;
+    * ``default_overrides`` -- ``key=value`` applied to the schema defaults when no scenario
+      file is given;
+    * ``default_bounds`` -- ``{field: (lo, hi)}`` narrower than the fields' ``range``.
+
+    ``fail_cost`` must exceed every cost a successful evaluation can return.
+    """
+
+    name = ""
+    description = ""
+    Config = None
+    groups: dict = {}
+    default_params: tuple = ()
+    default_overrides: tuple = ()
+    default_bounds: dict = {}
+
+    def __init__(self, config=None):
+        if config is None and self.Config is not None:
+            config = self.Config()
+        self.config = config
+
+    @property
+    def schema(self):
+        raise NotImplementedError
+
+    @property
+    def fail_cost(self) -> float:
+        return FAIL_COST
+
+    def prepare(self) -> None:
+        """Import what ``evaluate`` needs (called once per worker before its first task)."""
+
+    def evaluate(self, scenario) -> EvalResult:
+        raise NotImplementedError
+
+    def __repr__(self):
+        return f"{type(self).__name__}({self.config!r})"
+
+
+# ------------------------------------------------------------------ quadratic (analytic)
+#: the optimum of :class:`QuadraticObjective` and the curvature of each coordinate
+QUADRATIC_OPTIMUM = {"x.a": 1.0, "x.b": -2.0, "x.c": 0.5, "y.a": 3.0, "y.b": -0.75}
+QUADRATIC_WEIGHTS = {"x.a": 1.0, "x.b": 4.0, "x.c": 16.0, "y.a": 2.0, "y.b": 8.0}
+
+
+@dataclass
+class QuadraticX:
+    a: float = field(0.0, range=(-5.0, 5.0))
+    b: float = field(0.0, range=(-5.0, 5.0))
+    c: float = field(0.0, range=(-5.0, 5.0))
+
+
+@dataclass
+class QuadraticY:
+    a: float = field(0.0, range=(-5.0, 5.0))
+    b: float = field(0.0, range=(-5.0, 5.0))
+
+
+@dataclass
+class QuadraticFaults:
+    """Scripted failures for tests: ``mode`` happens when ``x.a`` > ``x_a_above``."""
+
+    mode: str = field("none", choices=("none", "raise", "nan", "hang", "freeze", "exit"),
+                      doc="raise: RuntimeError; nan: NaN cost; hang: sleep (a soft time limit interrupts it); "
+                          "freeze: sleep with SIGALRM blocked (only killing the worker ends it); exit: os._exit(3)")
+    x_a_above: float = field(5.0, range=(-5.0, 5.0))
+
+
+@dataclass
+class QuadraticScenario:
+    """Scenario of the analytic test objective (every tunable field bounded to [-5, 5])."""
+
+    x: QuadraticX = field(QuadraticX())
+    y: QuadraticY = field(QuadraticY())
+    delay_s: float = field(0.0, range=(0.0, 600.0), doc="sleep this long per evaluation (throughput tests)")
+    faults: QuadraticFaults = field(QuadraticFaults())
+
+
+class QuadraticObjective(Objective):
+    """J = Σ w_k (v_k − v*_k)², optimum :data:`QUADRATIC_OPTIMUM` (J = 0), no Drake."""
+
+    name = "quadratic"
+    description = "analytic bowl with a known optimum (tests)"
+    groups = {"all": ("x", "y")}
+    default_params = ("x", "y")
+
+    @property
+    def schema(self):
+        return QuadraticScenario
+
+    def evaluate(self, scenario) -> EvalResult:
+        v = {"x.a": scenario.x.a, "x.b": scenario.x.b, "x.c": scenario.x.c, "y.a": scenario.y.a, "y.b": scenario.y.b}
+        if scenario.delay_s:
+            time.sleep(scenario.delay_s)
+        f = scenario.faults
+        if f.mode != "none" and scenario.x.a > f.x_a_above:
+            if f.mode == "raise":
+                raise RuntimeError(f"scripted fault: x.a = {scenario.x.a} > {f.x_a_above}")
+            if f.mode == "nan":
+                return EvalResult(float("nan"))
+            if f.mode == "exit":
+                os._exit(3)
+            if f.mode == "freeze":
+                import signal
+
+                signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
+            time.sleep(1e6)
+        cost = sum(QUADRATIC_WEIGHTS[k] * (v[k] - QUADRATIC_OPTIMUM[k]) ** 2 for k in v)
+        return EvalResult(float(cost), info={"pid": os.getpid()})
+
+
+# ------------------------------------------------------------------ reach (fixed trunk)
+@dataclass
+class ReachCost:
+    metric: str = field("mean_joint_nrmse", choices=("mean_joint_nrmse", "max_joint_nrmse", "ankle_path_nrmse"),
+                        doc="joint nRMSE over the whole trial (mean or max over the 4 joints), or the ankle-path "
+                            "nRMSE averaged over the movements")
+
+
+class ReachObjective(Objective):
+    """nRMSE between the realised and the planned movement of a fixed-trunk reaching study.
+
+    The base scenario defaults to a 1-s, 1-Hz sinusoid (two movements). Joint nRMSE is
+    :func:`walker.analysis.joint_nrmse` over the whole trial, the ankle path nRMSE
+    :func:`walker.analysis.path_nrmse` per movement (mean). A run that diverges counts as a
+    fall at its divergence time: cost 2c₀ − t_diverged [s].
+    """
+
+    name = "reach"
+    description = "nRMSE of a short fixed-trunk reaching study (cheap, real Drake simulation)"
+    Config = ReachCost
+    groups = {"estimator": ("state_estimate_tau_s",), "posture": ("trunk_height_m",)}
+    default_params = ("state_estimate_tau_s",)
+    default_overrides = ("study=sinusoid", "sinusoid.duration_s=1.0")
+
+    @property
+    def schema(self):
+        from .experiments.reaching import ReachScenario
+
+        return ReachScenario
+
+    def prepare(self) -> None:
+        from .experiments import reaching  # noqa: F401
+        from . import diagrams  # noqa: F401
+
+    def evaluate(self, scenario) -> EvalResult:
+        from . import analysis
+        from .experiments import reaching as R
+        from .kinematics import ankle_positions
+
+        if scenario.study == "center-out":
+            mv = R.center_out_movements(scenario)
+        elif scenario.study == "sinusoid":
+            mv = R.sinusoid_movements(scenario)
+        else:
+            raise ValueError("the reach objective runs the center-out or sinusoid study, not random")
+        res = R.simulate(scenario, mv)
+        info = {"status": res["status"], "reason": res["reason"], "sim_s": res["sim_s"], "wall_s": res["wall_s"]}
+        if res["status"] != "completed":
+            return EvalResult(self.fail_cost - res["sim_s"], fell=True, fall_time=res["sim_s"], info=info)
+        sl = R._leg_slice(scenario.leg)
+        t, q_leg = res["t"], res["joint_state"][:, sl]
+        planned = R.planned_trajectory(mv, t, scenario.leg)
+        m = (t >= mv.settle - 1e-9) & (t <= mv.end_time + 1e-9)
+        nrmse = analysis.joint_nrmse(q_leg[m], planned[m])
+        info["joint_nrmse"] = [float(v) for v in nrmse]
+        p_act, p_plan = ankle_positions(q_leg, scenario.leg), ankle_positions(planned, scenario.leg)
+        path = [analysis.path_nrmse(p_act[w], p_plan[w]) for w in R.movement_windows(mv, t)]
+        info["ankle_path_nrmse"] = float(np.mean(path))
+        cost = {"mean_joint_nrmse": float(np.mean(nrmse)), "max_joint_nrmse": float(np.max(nrmse)),
+                "ankle_path_nrmse": info["ankle_path_nrmse"]}[self.config.metric]
+        return EvalResult(cost, info=info)
+
+
+# ------------------------------------------------------------------ walking (the paper's)
+@dataclass
+class WalkingCost:
+    """Cost options of the walking objective: paper eq. 22-23 plus optional weighted terms.
+
+    The extra terms are added in the non-fall branch only, ``J = c0 + d_steady + Σ w_k T_k``,
+    so that (as long as Σ w_k T_k < c0) every fall still costs more than every gait:
+
+    * speed: ``(v - target_speed)²`` [m²/s²], v = ``speed_m_s`` or ``distance_m / duration_s``;
+    * effort: mean over time and muscles of the squared activation (``effort`` or ``activation``);
+    * tracking: RMSE [rad] of the mean left stride (hip pitch, knee, ankle) against the human
+      reference of :func:`human_reference_stride`.
+    """
+
+    c0: float = field(C0, range=(1.0, 1e6), doc="paper eq. 22 normalisation constant")
+    steady_intervals: int = field(STEADY_INTERVALS, range=(1, 100), doc="left heel-strike intervals in d_steady (paper: 3)")
+    marker_norm: str = field("abs", choices=("abs", "euclidean"), doc="Σ|Δ| per coordinate (as built) or per-marker distance")
+    missing_interval_m: float = field(MISSING_INTERVAL_M, range=(0.0, 1e4),
+                                      doc="penalty per heel-strike interval missing from d_steady [m] (0 = bare paper)")
+    speed_weight: float = field(0.0, range=(0.0, 1e6), doc="weight of (v - target_speed)² [s²/m²]")
+    target_speed_m_s: float = field(1.24, range=(0.0, 5.0), doc="1.24 m/s: Fukuchi et al. 2018, comfortable speed")
+    effort_weight: float = field(0.0, range=(0.0, 1e6), doc="weight of the mean squared activation")
+    tracking_weight: float = field(0.0, range=(0.0, 1e6), doc="weight of the stride RMSE against the human reference [1/rad]")
+
+
+#: default groups of the walking objective (dotted prefixes of WalkScenario fields); a
+#: ``WalkScenario.TUNING_GROUPS`` class attribute of the same form replaces them
+WALK_GROUPS = {"stance_reflexes": ("stance",), "balance": ("balance",), "targets": ("targets",)}
+
+
+class WalkingObjective(Objective):
+    """The paper's tuning cost on a walking simulation (eq. 22-23).
+
+    Contract with ``walker.experiments.walking`` (imported when first needed):
+
+    * ``WalkScenario`` -- a typed scenario dataclass (:mod:`walker.scenario` ``field``\\ s with
+      ``range``); optional class attribute ``TUNING_GROUPS = {"stance_reflexes": ("stance",), ...}``
+      (dotted prefixes) naming the groups ``--params`` accepts (default :data:`WALK_GROUPS`);
+    * ``simulate_walk(scenario) -> dict`` with keys
+
+      - ``fell`` (bool): a stop condition of MODEL_SPEC §2.8 fired;
+      - ``fall_time_s`` (float or None): time of the fall;
+      - ``distance_m`` (float): forward distance travelled by the trunk COM (x_fall if fallen);
+      - ``markers_at_left_heel_strikes`` (array (k, 7, 3)): positions [m] of
+        [Ball_R, ankle_R, hip_R, trunk COM, hip_L, Ball_L, ankle_L] at every left heel strike;
+
+      and, only when the corresponding weight is non-zero: ``speed_m_s`` or ``duration_s``
+      (speed term); ``effort`` or ``activation`` (T, 22) (effort term); ``t`` (T,),
+      ``joint_angles`` (T, 8) [rad, Geyer convention] and ``left_heel_strike_times_s`` (k,)
+      (tracking term).
+    """
+
+    name = "walking"
+    description = "paper eq. 22-23 on a walking simulation (walker.experiments.walking)"
+    Config = WalkingCost
+
+    @property
+    def schema(self):
+        return _walking_module().WalkScenario
+
+    @property
+    def groups(self):
+        return dict(getattr(self.schema, "TUNING_GROUPS", WALK_GROUPS))
+
+    @property
+    def default_params(self):
+        return tuple(self.groups)
+
+    @property
+    def fail_cost(self) -> float:
+        return 2 * self.config.c0
+
+    def prepare(self) -> None:
+        _walking_module()
+
+    def evaluate(self, scenario) -> EvalResult:
+        res = _walking_module().simulate_walk(scenario)
+        return self.cost_of(res)
+
+    def cost_of(self, res: dict) -> EvalResult:
+        """Eq. 22-23 (plus the weighted terms) of a ``simulate_walk`` result dict."""
+        c = self.config
+        for key in ("fell", "distance_m", "markers_at_left_heel_strikes"):
+            if key not in res:
+                raise KeyError(f"simulate_walk() result lacks {key!r} (see WalkingObjective's contract)")
+        fell = bool(res["fell"])
+        markers = np.asarray(res["markers_at_left_heel_strikes"], float).reshape(-1, len(MARKERS), 3)
+        dist = float(res["distance_m"])
+        info = {"distance_m": dist, "left_heel_strikes": int(len(markers))}
+        fall_time = res.get("fall_time_s")
+        fall_time = None if fall_time is None or not fell else float(fall_time)
+        cost = paper_cost(fell, dist, markers, c0=c.c0, intervals=c.steady_intervals, norm=c.marker_norm,
+                          missing_interval_m=c.missing_interval_m)
+        if not fell:
+            info["d_steady_m"] = d_steady(markers, c.steady_intervals, c.marker_norm)
+            if c.speed_weight:
+                v = res.get("speed_m_s")
+                if v is None:
+                    v = dist / float(_need(res, "duration_s", "speed"))
+                info["speed_m_s"] = float(v)
+                info["speed_term"] = c.speed_weight * (float(v) - c.target_speed_m_s) ** 2
+                cost += info["speed_term"]
+            if c.effort_weight:
+                e = res.get("effort")
+                if e is None:
+                    e = float(np.mean(np.square(np.asarray(_need(res, "activation", "effort"), float))))
+                info["effort"] = float(e)
+                info["effort_term"] = c.effort_weight * float(e)
+                cost += info["effort_term"]
+            if c.tracking_weight:
+                q = np.asarray(_need(res, "joint_angles", "tracking"), float)[:, [0, 2, 3]]
+                stride = mean_stride(_need(res, "t", "tracking"), q, _need(res, "left_heel_strike_times_s", "tracking"),
+                                     c.steady_intervals)
+                rmse = float(np.sqrt(np.mean((stride - human_reference_stride()) ** 2))) if len(stride) else math.pi
+                info["tracking_rmse_rad"] = rmse
+                info["tracking_term"] = c.tracking_weight * rmse
+                cost += info["tracking_term"]
+        return EvalResult(float(cost), fell=fell, fall_time=fall_time, info=info)
+
+
+def _need(res: dict, key: str, term: str):
+    if key not in res:
+        raise KeyError(f"the {term} term needs simulate_walk() to return {key!r}")
+    return res[key]
+
+
+def _walking_module():
+    try:
+        from .experiments import walking
+    except ImportError as e:
+        raise ImportError(f"the walking objective needs walker.experiments.walking (WalkScenario, simulate_walk): {e}") from e
+    return walking
+
+
+#: name -> Objective class
+OBJECTIVES = {cls.name: cls for cls in (WalkingObjective, ReachObjective, QuadraticObjective)}
+
+
+def get_objective(name: str, config=None) -> Objective:
+    if name not in OBJECTIVES:
+        raise KeyError(f"unknown objective {name!r}: choose one of {', '.join(OBJECTIVES)}")
+    return OBJECTIVES[name](config)
+
+
+__all__ = ["C0", "FAIL_COST", "MARKERS", "d_steady", "paper_cost", "mean_stride", "human_reference_stride", "EvalResult",
+           "Objective", "QuadraticObjective", "QuadraticScenario", "QUADRATIC_OPTIMUM", "ReachObjective", "ReachCost",
+           "WalkingObjective", "WalkingCost", "OBJECTIVES", "get_objective"]
