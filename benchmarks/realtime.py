@@ -8,7 +8,10 @@ Measured side by side in one run, so their ratio is meaningful on any machine::
   by a C++ PD law (joint torques from a ``MatrixGain`` on the state): the floor that
   no controller can beat;
 * ``fixed_trunk_rtf`` — the full fixed-trunk diagram (planner, internal model, stretch
-  reflex, 22 muscles) during the centre-out study.
+  reflex, 22 muscles) during the centre-out study;
+* ``walking_rtf`` — the walking diagram (default contact solver, TAMSI) from the
+  mid-stride initial state, and ``bare_walking_plant_rtf`` the floating plant alone on the
+  ground at the same step (zero joint torques).
 """
 from __future__ import annotations
 
@@ -81,6 +84,41 @@ def fixed_trunk(sim_time: float) -> float:
     return sim_time / (time.perf_counter() - t0)
 
 
+def walking(sim_time: float, contact_solver: str = "tamsi") -> float:
+    from pydrake.systems.analysis import Simulator
+
+    from walker.diagrams import build_walker
+
+    wd = build_walker(contact_solver=contact_solver)
+    sim = Simulator(wd.diagram)
+    wd.initialize(sim.get_mutable_context())
+    sim.Initialize()
+    sim.AdvanceTo(0.05)
+    t0 = time.perf_counter()
+    sim.AdvanceTo(0.05 + sim_time)
+    return sim_time / (time.perf_counter() - t0)
+
+
+def bare_walking_plant(sim_time: float, contact_solver: str = "tamsi", period: float = 1e-3) -> float:
+    """The floating plant on the ground with zero joint torques, from the walking initial state (≤ 2 s: it falls)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from walker.body import add_body
+
+    b = DiagramBuilder()
+    body = add_body(b, time_step=period, contact_approximation=contact_solver)
+    zero = b.AddSystem(ConstantVectorSource(np.zeros(body.plant.num_velocities())))
+    b.Connect(zero.get_output_port(), body.plant.get_applied_generalized_force_input_port())
+    d = b.Build()
+    sim = Simulator(d)
+    sim.Initialize()
+    t0 = time.perf_counter()
+    sim.AdvanceTo(sim_time)
+    return sim_time / (time.perf_counter() - t0)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="benchmarks/results/realtime.json")
@@ -88,13 +126,18 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3, help="best of N")
     args = ap.parse_args(argv)
     _pin_one_core()
-    res = {"bare_plant_rtf": [], "fixed_trunk_rtf": []}
+    res = {"bare_plant_rtf": [], "fixed_trunk_rtf": [], "walking_rtf": [], "bare_walking_plant_rtf": []}
     fixed_trunk(0.05)  # warm-up (numba, imports)
+    walking(0.05)
     for _ in range(args.repeats):
         res["bare_plant_rtf"].append(bare_plant(args.sim_time))
         res["fixed_trunk_rtf"].append(fixed_trunk(args.sim_time))
+        res["walking_rtf"].append(walking(min(args.sim_time, 4.0)))
+        res["bare_walking_plant_rtf"].append(bare_walking_plant(1.0))
     out = {k: max(v) for k, v in res.items()}
     out["fixed_trunk_over_bare_plant"] = out["fixed_trunk_rtf"] / out["bare_plant_rtf"]
+    out["walking_over_bare_walking_plant"] = out["walking_rtf"] / out["bare_walking_plant_rtf"]
+    out["contact_solver"] = "tamsi"
     out["samples"] = res
     out["sim_time_s"] = args.sim_time
     out["period_s"] = 1e-3

@@ -33,6 +33,7 @@ def write_replay(path, t, q8, *, fixed_trunk: bool = True, trunk_position=(0.0, 
     diagram = builder.Build()
     ctx = diagram.CreateDefaultContext()
     pc = body.plant.GetMyMutableContextFromRoot(ctx)
+    iq = body.trunk.floating_positions_start() if trunk_poses is not None else 0
     vis.StartRecording(set_transforms_while_recording=False)
     frames = np.arange(t[0], t[-1] + 1e-9, 1.0 / fps)
     idx = np.clip(np.searchsorted(t, frames), 0, len(t) - 1)
@@ -40,7 +41,7 @@ def write_replay(path, t, q8, *, fixed_trunk: bool = True, trunk_position=(0.0, 
         ctx.SetTime(float(k))
         if trunk_poses is not None:
             q = body.plant.GetPositions(pc)
-            q[:7] = trunk_poses[i]
+            q[iq : iq + 7] = trunk_poses[i]
             body.plant.SetPositions(pc, q)
         body.set_joint_state(pc, q8[i], np.zeros(8))
         diagram.ForcedPublish(ctx)

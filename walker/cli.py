@@ -4,6 +4,7 @@
 
     walker reach {center-out,sinusoid,random} [--out DIR] [--scenario FILE] [--set key=value ...]
     walker diagram [--out DIR]
+    walker tune [--objective NAME] [--params NAME ...] [--workers W | --scheduler ADDRESS] [--out DIR] [--resume] ...
 """
 from __future__ import annotations
 
@@ -30,6 +31,32 @@ def _reach(args) -> int:
     return 0 if summary.get("status") == "completed" else 1
 
 
+def _walk(args) -> int:
+    from .experiments.walking import WalkScenario, load_params_file, run_walk
+    from .scenario import ScenarioError, load_scenario
+
+    overrides = []
+    try:
+        if args.params:
+            overrides += [(f"params.{k}", float(v)) for k, v in load_params_file(args.params).items()]
+        if args.duration is not None:
+            overrides.append(("duration_s", float(args.duration)))
+        overrides += list(args.set or [])
+        scn = load_scenario(WalkScenario, args.scenario, overrides)
+    except (ScenarioError, ValueError, OSError) as e:
+        print(f"walker walk: invalid scenario: {e}", file=sys.stderr)
+        return 2
+    out = Path(args.out or "runs/walk")
+    s = run_walk(scn, out, replay=not args.no_replay)
+    keys = ("fell", "fall_time_s", "fall_reason", "duration_s", "distance_m", "speed_m_s", "cadence_steps_per_min",
+            "step_length_m", "step_width_m", "stance_fraction", "n_steps", "joint_rmse_normalized", "paper")
+    from .experiments.reaching import _jsonable
+
+    print(json.dumps(_jsonable({k: s[k] for k in keys}), indent=2))
+    print(f"wrote {out}/", file=sys.stderr)
+    return 0
+
+
 def _diagram(args) -> int:
     from .diagrams import write_diagrams
 
@@ -48,9 +75,20 @@ def main(argv=None) -> int:
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario field, e.g. --set random.movements_per_time=10")
     r.add_argument("--no-replay", action="store_true", help="skip the Meshcat HTML replay")
     r.set_defaults(func=_reach)
+    w = sub.add_parser("walk", help="steady 3-D walking from the mid-stride initial state (paper Fig. 2)")
+    w.add_argument("--duration", type=float, help="simulated seconds (default 20)")
+    w.add_argument("--out", help="output folder (default runs/walk)")
+    w.add_argument("--params", help="YAML file of controller parameters (a best.yaml of walker tune, or a name: value mapping)")
+    w.add_argument("--scenario", help="YAML scenario file")
+    w.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario field, e.g. --set contact_solver=sap")
+    w.add_argument("--no-replay", action="store_true", help="skip the Meshcat HTML replay")
+    w.set_defaults(func=_walk)
     d = sub.add_parser("diagram", help="regenerate diagrams/ (Graphviz .dot and .svg of each diagram)")
     d.add_argument("--out", default="diagrams")
     d.set_defaults(func=_diagram)
+    from .tuning import add_parser as add_tune_parser  # CMA-ES tuning: walker/tuning.py
+
+    add_tune_parser(sub)
     args = ap.parse_args(argv)
     return args.func(args)
 

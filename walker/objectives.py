@@ -129,10 +129,10 @@ def mean_stride(t, angles, heel_strikes, strides: int, samples: int = 100) -> np
 def human_reference_stride() -> np.ndarray:
     """Mean human stride (100, 3): left hip, knee, ankle [rad, Geyer convention] from heel strike.
 
-    Columns 1-3 of ``walker/data/myoassist_ref_kinematics_radians.csv`` (MyoAssist,
-    Apache-2.0; ``shared/reference/gait/README.md``).
+    Columns 1-3 of ``walker/data/human_gait_kinematics.csv`` (MyoAssist, Apache-2.0;
+    ``walker/data/README.md``).
     """
-    ref = np.loadtxt(DATA_DIR / "myoassist_ref_kinematics_radians.csv", delimiter=",")
+    ref = np.loadtxt(DATA_DIR / "human_gait_kinematics.csv", delimiter=",")
     return ref[:, 1:4]
 
 
@@ -357,9 +357,25 @@ class WalkingCost:
     tracking_weight: float = field(0.0, range=(0.0, 1e6), doc="weight of the stride RMSE against the human reference [1/rad]")
 
 
-#: default groups of the walking objective (dotted prefixes of WalkScenario fields); a
-#: ``WalkScenario.TUNING_GROUPS`` class attribute of the same form replaces them
+#: fallback groups of the walking objective (dotted prefixes of WalkScenario fields), used
+#: when ``walker.experiments.walking`` defines neither ``TUNING_GROUPS`` nor ``PARAM_GROUPS``
 WALK_GROUPS = {"stance_reflexes": ("stance",), "balance": ("balance",), "targets": ("targets",)}
+
+
+def walking_groups(walking) -> dict:
+    """Groups of the walking objective from the module ``walking``.
+
+    ``WalkScenario.TUNING_GROUPS`` or module ``TUNING_GROUPS``: ``{group: (dotted path, ...)}``;
+    else module ``PARAM_GROUPS``: ``{group: [field of WalkScenario.params, ...]}`` (prefixed
+    ``params.``); else :data:`WALK_GROUPS`.
+    """
+    groups = getattr(walking.WalkScenario, "TUNING_GROUPS", None) or getattr(walking, "TUNING_GROUPS", None)
+    if groups:
+        return {k: tuple(v) for k, v in groups.items()}
+    pg = getattr(walking, "PARAM_GROUPS", None)
+    if pg:
+        return {k: tuple(f"params.{n}" for n in v) for k, v in pg.items()}
+    return dict(WALK_GROUPS)
 
 
 class WalkingObjective(Objective):
@@ -368,8 +384,9 @@ class WalkingObjective(Objective):
     Contract with ``walker.experiments.walking`` (imported when first needed):
 
     * ``WalkScenario`` -- a typed scenario dataclass (:mod:`walker.scenario` ``field``\\ s with
-      ``range``); optional class attribute ``TUNING_GROUPS = {"stance_reflexes": ("stance",), ...}``
-      (dotted prefixes) naming the groups ``--params`` accepts (default :data:`WALK_GROUPS`);
+      ``range``) that round-trips through ``dump_scenario``/``load_scenario`` (candidates travel
+      to the workers as YAML text); the groups ``--params`` accepts come from
+      :func:`walking_groups` (``PARAM_GROUPS`` of the module: basis, stance_reflexes, …);
     * ``simulate_walk(scenario) -> dict`` with keys
 
       - ``fell`` (bool): a stop condition of MODEL_SPEC §2.8 fired;
@@ -379,9 +396,10 @@ class WalkingObjective(Objective):
         [Ball_R, ankle_R, hip_R, trunk COM, hip_L, Ball_L, ankle_L] at every left heel strike;
 
       and, only when the corresponding weight is non-zero: ``speed_m_s`` or ``duration_s``
-      (speed term); ``effort`` or ``activation`` (T, 22) (effort term); ``t`` (T,),
-      ``joint_angles`` (T, 8) [rad, Geyer convention] and ``left_heel_strike_times_s`` (k,)
-      (tracking term).
+      (speed term); ``effort``, or ``activation`` (T, 22), or else ``stimulation`` (T, 22)
+      (effort term); ``t`` (T,) with ``joint_angles`` (T, 8) [rad, Geyer convention] or else
+      ``plant_state`` and ``body`` (``body.q_joint_index``), and ``left_heel_strike_times_s``
+      (k,) or else ``contact`` (T, 2) (tracking term).
     """
 
     name = "walking"
@@ -394,7 +412,7 @@ class WalkingObjective(Objective):
 
     @property
     def groups(self):
-        return dict(getattr(self.schema, "TUNING_GROUPS", WALK_GROUPS))
+        return walking_groups(_walking_module())
 
     @property
     def default_params(self):
@@ -437,19 +455,39 @@ class WalkingObjective(Objective):
             if c.effort_weight:
                 e = res.get("effort")
                 if e is None:
-                    e = float(np.mean(np.square(np.asarray(_need(res, "activation", "effort"), float))))
+                    a = res.get("activation", res.get("stimulation"))
+                    if a is None:
+                        raise KeyError("the effort term needs simulate_walk() to return 'effort', 'activation' or 'stimulation'")
+                    e = float(np.mean(np.square(np.asarray(a, float))))
                 info["effort"] = float(e)
                 info["effort_term"] = c.effort_weight * float(e)
                 cost += info["effort_term"]
             if c.tracking_weight:
-                q = np.asarray(_need(res, "joint_angles", "tracking"), float)[:, [0, 2, 3]]
-                stride = mean_stride(_need(res, "t", "tracking"), q, _need(res, "left_heel_strike_times_s", "tracking"),
-                                     c.steady_intervals)
+                t = np.asarray(_need(res, "t", "tracking"), float)
+                q = _joint_angles(res)[:, [0, 2, 3]]
+                stride = mean_stride(t, q, _left_heel_strike_times(res, t), c.steady_intervals)
                 rmse = float(np.sqrt(np.mean((stride - human_reference_stride()) ** 2))) if len(stride) else math.pi
                 info["tracking_rmse_rad"] = rmse
                 info["tracking_term"] = c.tracking_weight * rmse
                 cost += info["tracking_term"]
         return EvalResult(float(cost), fell=fell, fall_time=fall_time, info=info)
+
+
+def _joint_angles(res: dict) -> np.ndarray:
+    if "joint_angles" in res:
+        return np.asarray(res["joint_angles"], float)
+    if "plant_state" in res and "body" in res:
+        return np.asarray(res["plant_state"], float)[:, res["body"].q_joint_index]
+    raise KeyError("the tracking term needs simulate_walk() to return 'joint_angles' (or 'plant_state' and 'body')")
+
+
+def _left_heel_strike_times(res: dict, t: np.ndarray) -> np.ndarray:
+    if "left_heel_strike_times_s" in res:
+        return np.asarray(res["left_heel_strike_times_s"], float)
+    if "contact" in res:
+        f = np.asarray(res["contact"])[:, 0] > 0.5
+        return t[np.flatnonzero(f[1:] & ~f[:-1]) + 1]
+    raise KeyError("the tracking term needs simulate_walk() to return 'left_heel_strike_times_s' (or 'contact')")
 
 
 def _need(res: dict, key: str, term: str):

@@ -108,3 +108,59 @@ def muscle_signals(path, t, stimulation, force, names, title=""):
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
+
+
+def gait_cycle(path, gc: dict, human: dict, summary: dict):
+    """Paper Fig. 2: model joint angles over the gait cycle (mean ± SD) over the human reference."""
+    labels = {"hip_flexion": "hip flexion", "hip_adduction": "hip adduction", "knee_flexion": "knee flexion",
+              "ankle_dorsiflexion": "ankle dorsiflexion"}
+    fig, axes = plt.subplots(1, 4, figsize=(15, 3.8))
+    pct = gc["percent"]
+    for ax, k in zip(axes, labels):
+        m, sd = gc[k]
+        ax.fill_between(pct, m - sd, m + sd, color="tab:blue", alpha=0.25, lw=0)
+        ax.plot(pct, m, color="tab:blue", lw=1.5, label="model (mean ± SD)")
+        if k in human:
+            ax.plot(pct, human[k], color="k", ls="--", lw=1.2, label="human reference")
+        nr = summary["joint_rmse_normalized"].get(k)
+        paper = summary["paper"]["joint_rmse_normalized"].get(k)
+        ax.set_title(f"{labels[k]}\nnRMSE {nr:.3f} (paper {paper})" if nr is not None else f"{labels[k]}\n(no human reference)", fontsize=10)
+        ax.set_xlabel("gait cycle [%] (left heel strike)")
+        ax.set_ylabel("deg")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    sp = summary.get("speed_m_s")
+    fig.suptitle(f"steady walking, {summary.get('n_cycles', 0)} cycles" + (f", {sp:.2f} m/s" if sp else ""))
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
+def walking_timeseries(path, t, p_T, contact, angles: dict, summary: dict):
+    """Trunk COM, foot contact and left-leg clinical angles over time."""
+    fig, axes = plt.subplots(4, 1, figsize=(11, 9), sharex=True)
+    axes[0].plot(t, p_T[:, 0], label="x forward")
+    axes[0].plot(t, p_T[:, 2], label="z right")
+    axes[0].set_ylabel("trunk COM [m]")
+    axes[0].legend(fontsize=8)
+    axes[1].plot(t, p_T[:, 1], color="tab:green")
+    axes[1].axhline(1.0, color="r", ls=":", lw=1)
+    axes[1].set_ylabel("trunk height [m]")
+    axes[2].fill_between(t, 0, contact[:, 0], step="post", alpha=0.5, label="left")
+    axes[2].fill_between(t, 1.1, 1.1 + contact[:, 1], step="post", alpha=0.5, label="right")
+    axes[2].set_ylabel("contact")
+    axes[2].legend(fontsize=8)
+    for k in ("hip_flexion_l", "knee_flexion_l", "ankle_dorsiflexion_l", "hip_adduction_l"):
+        axes[3].plot(t, angles[k], lw=0.8, label=k)
+    axes[3].set_ylabel("left leg [deg]")
+    axes[3].legend(fontsize=7, ncol=4)
+    axes[3].set_xlabel("time [s]")
+    for a in axes:
+        a.grid(alpha=0.3)
+    title = "fell at t = %.2f s: %s" % (summary["fall_time_s"], summary["fall_reason"]) if summary["fell"] else "walked %.1f s" % summary["duration_s"]
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

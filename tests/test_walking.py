@@ -1,0 +1,91 @@
+"""Walking (paper Fig. 2): the diagram, gait-event analysis and a short walk."""
+import json
+
+import numpy as np
+import pytest
+
+from walker.experiments import walking as W
+from walker.scenario import ScenarioError, load_scenario
+
+
+def test_controller_params_default_to_the_authors_53_values():
+    p = W.ControllerParams()
+    v = W.params_vector(p)
+    assert v.shape == (53,)
+    assert v[40] == pytest.approx(-0.127747894780279)  # p41 theta0
+    assert v[50] == pytest.approx(2.0394)  # p51 swk early
+    assert sum(len(g) for g in W.PARAM_GROUPS.values()) == 53
+
+
+def test_scenario_rejects_bad_periods_and_unknown_parameters(tmp_path):
+    with pytest.raises(ScenarioError, match="whole multiple of 0.0005"):
+        load_scenario(W.WalkScenario, None, ["period_s=0.0007"])
+    with pytest.raises(ScenarioError, match=r"params.G_GLU = -1.0 is out of range"):
+        load_scenario(W.WalkScenario, None, ["params.G_GLU=-1.0"])
+    f = tmp_path / "p.yaml"
+    f.write_text("G_GLUE: 0.1\n")
+    with pytest.raises(ScenarioError, match="unknown parameter"):
+        W.load_params_file(f)
+    f.write_text("params: {theta0: -0.13}\nduration_s: 3\n")
+    assert W.load_params_file(f) == {"theta0": -0.13}
+
+
+def test_heel_strikes_and_clinical_angles_on_scripted_signals():
+    flag = np.array([0, 0, 1, 1, 1, 0, 0, 1, 1, 0, 1])
+    np.testing.assert_array_equal(W.heel_strikes(flag), [2, 7, 10])
+    # a touch-down bounce (off for one sample) is not a new strike when 2 samples of swing are required
+    np.testing.assert_array_equal(W.heel_strikes(flag, min_off_samples=2), [2, 7])
+    q = np.tile([np.pi - 0.5, 0.1, np.pi - 1.0, np.pi / 2 + 0.2] * 2, (3, 1))
+    a = W.clinical_angles(q, "left")
+    assert a["hip_flexion"][0] == pytest.approx(np.degrees(0.5))
+    assert a["hip_adduction"][0] == pytest.approx(-np.degrees(0.1))  # hip roll is abduction-positive
+    assert a["knee_flexion"][0] == pytest.approx(np.degrees(1.0))
+    assert a["ankle_dorsiflexion"][0] == pytest.approx(-np.degrees(0.2))  # plantarflexed
+
+
+def test_human_reference_matches_the_published_landmarks():
+    """shared/reference/gait/README: ~28° hip flexion at heel strike, peak swing knee flexion ~58° near 72 %."""
+    h = W.human_reference()
+    assert h["hip_flexion"][0] == pytest.approx(28, abs=3)
+    k = int(np.argmax(h["knee_flexion"]))
+    assert 65 <= k <= 78 and h["knee_flexion"][k] == pytest.approx(58, abs=5)
+
+
+@pytest.fixture(scope="module")
+def short_walk():
+    scn = load_scenario(W.WalkScenario, None, ["duration_s=2.5"])
+    return W.simulate_walk(scn)
+
+
+def test_short_walk_keeps_the_trunk_up_and_alternates_steps(short_walk):
+    res = short_walk
+    assert not res["fell"], res["fall_reason"]
+    x = res["plant_state"]
+    iq = res["body"].trunk.floating_positions_start()
+    height = x[:, iq + 6]  # Drake z = model y
+    assert height.min() > 1.25  # trunk COM starts at 1.325 m
+    left, right = (W._strikes(res["contact"][:, k], res["log_period_s"]) for k in (0, 1))
+    events = sorted([(i, "L") for i in left] + [(i, "R") for i in right])
+    # after the initial right-foot settling, strikes alternate
+    legs = [leg for _, leg in events if res["t"][_] > 0.3]
+    assert len(legs) >= 4 and all(a != b for a, b in zip(legs, legs[1:])), legs
+    # the model moves forward at walking speed (initial 1.3 m/s)
+    assert 1.5 < res["distance_m"] < 3.5
+    assert res["markers_at_left_heel_strikes"].shape[1:] == (7, 3)
+
+
+def test_walk_cli_writes_summary_and_gait_cycle(tmp_path):
+    from walker.cli import main
+
+    rc = main(["walk", "--duration", "2.5", "--out", str(tmp_path), "--no-replay", "--set", "steady_after_s=0.3"])
+    assert rc == 0
+    s = json.loads((tmp_path / "summary.json").read_text())
+    for k in ("fell", "fall_time_s", "fall_reason", "duration_s", "distance_m", "speed_m_s", "cadence_steps_per_min",
+              "step_length_m", "step_width_m", "stance_fraction", "n_steps", "joint_rmse_normalized", "paper"):
+        assert k in s, k
+    assert set(s["joint_rmse_normalized"]) == {"hip_flexion", "hip_adduction", "knee_flexion", "ankle_dorsiflexion"}
+    assert s["paper"]["joint_rmse_normalized"]["hip_flexion"] == 0.085
+    rows = np.loadtxt(tmp_path / "gait_cycle.csv", delimiter=",", skiprows=1)
+    assert rows.shape == (101, 9) and rows[0, 0] == 0 and rows[-1, 0] == 100
+    head = (tmp_path / "joint_angles.mot").read_text().splitlines()[:7]
+    assert head[5] == "endheader" and head[6].startswith("time\thip_flexion_l")
