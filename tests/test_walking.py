@@ -28,6 +28,8 @@ def test_scenario_rejects_bad_periods_and_unknown_parameters(tmp_path):
         W.load_params_file(f)
     f.write_text("params: {theta0: -0.13}\nduration_s: 3\n")
     assert W.load_params_file(f) == {"theta0": -0.13}
+    assert W.load_params_file("authors") == {}
+    assert W.load_params_file("drake") == {"theta0": -0.14}
 
 
 def test_heel_strikes_and_clinical_angles_on_scripted_signals():
@@ -53,7 +55,9 @@ def test_human_reference_matches_the_published_landmarks():
 
 @pytest.fixture(scope="module")
 def short_walk():
-    scn = load_scenario(W.WalkScenario, None, ["duration_s=2.5"])
+    """10 s with the shipped Drake parameter set: past the 6.7 s at which the authors' set falls."""
+    overrides = [(f"params.{k}", v) for k, v in W.load_params_file("drake").items()]
+    scn = load_scenario(W.WalkScenario, None, ["duration_s=10"] + overrides)
     return W.simulate_walk(scn)
 
 
@@ -69,15 +73,22 @@ def test_short_walk_keeps_the_trunk_up_and_alternates_steps(short_walk):
     # after the initial right-foot settling, strikes alternate
     legs = [leg for _, leg in events if res["t"][_] > 0.3]
     assert len(legs) >= 4 and all(a != b for a, b in zip(legs, legs[1:])), legs
-    # the model moves forward at walking speed (initial 1.3 m/s)
-    assert 1.5 < res["distance_m"] < 3.5
+    # the model keeps walking at a human speed (1.1–1.5 m/s over 10 s)
+    assert 11.0 < res["distance_m"] < 15.0, res["distance_m"]
     assert res["markers_at_left_heel_strikes"].shape[1:] == (7, 3)
+
+
+def yaml_params(folder):
+    import yaml
+
+    return yaml.safe_load((folder / "scenario.yaml").read_text())["params"]
 
 
 def test_walk_cli_writes_summary_and_gait_cycle(tmp_path):
     from walker.cli import main
 
     rc = main(["walk", "--duration", "2.5", "--out", str(tmp_path), "--no-replay", "--set", "steady_after_s=0.3"])
+    assert yaml_params(tmp_path)["theta0"] == -0.14  # the default parameter set is the Drake re-tune
     assert rc == 0
     s = json.loads((tmp_path / "summary.json").read_text())
     for k in ("fell", "fall_time_s", "fall_reason", "duration_s", "distance_m", "speed_m_s", "cadence_steps_per_min",

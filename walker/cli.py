@@ -37,8 +37,7 @@ def _walk(args) -> int:
 
     overrides = []
     try:
-        if args.params:
-            overrides += [(f"params.{k}", float(v)) for k, v in load_params_file(args.params).items()]
+        overrides += [(f"params.{k}", float(v)) for k, v in load_params_file(args.params).items()]
         if args.duration is not None:
             overrides.append(("duration_s", float(args.duration)))
         overrides += list(args.set or [])
@@ -78,7 +77,10 @@ def main(argv=None) -> int:
     w = sub.add_parser("walk", help="steady 3-D walking from the mid-stride initial state (paper Fig. 2)")
     w.add_argument("--duration", type=float, help="simulated seconds (default 20)")
     w.add_argument("--out", help="output folder (default runs/walk)")
-    w.add_argument("--params", help="YAML file of controller parameters (a best.yaml of walker tune, or a name: value mapping)")
+    w.add_argument("--params", default="drake",
+                   help="controller parameters: 'drake' (default: the authors' set with the Drake re-tune of "
+                        "walker/data/params_drake.yaml), 'authors' (the published 53 values), or a YAML file "
+                        "(a best.yaml of walker tune, or a name: value mapping)")
     w.add_argument("--scenario", help="YAML scenario file")
     w.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario field, e.g. --set contact_solver=sap")
     w.add_argument("--no-replay", action="store_true", help="skip the Meshcat HTML replay")

@@ -46,6 +46,8 @@ def _param_range(name: str, v: float):
         return (-1.2, 1.2)
     if name == "theta0":
         return (-0.5, 0.2)
+    if name.startswith(("cd_", "cv_")):
+        return (0.0, 1.0)  # balance gains; the paper's late lateral c_d = 0.30 lies inside
     lo, hi = sorted((0.0, 10.0 * v))
     return (lo, hi if hi > lo else 1.0)
 
@@ -95,10 +97,21 @@ class WalkScenario:
             raise ScenarioError(f"period_s = {self.period_s} must be a whole multiple of 0.0005 s (the stance-delay period)")
 
 
+#: named parameter sets for ``walker walk --params NAME``
+PARAM_SETS = {"authors": None, "drake": DATA_DIR / "params_drake.yaml"}
+DEFAULT_PARAM_SET = "drake"
+
+
 def load_params_file(path) -> dict:
-    """Overrides from ``--params FILE``: a full scenario with a ``params`` mapping, or a flat mapping of names."""
+    """Overrides from ``--params``: a set name (``authors`` = the published 53 values unchanged,
+    ``drake`` = the Drake re-tune of ``walker/data/params_drake.yaml``), a full scenario with a
+    ``params`` mapping (e.g. ``best.yaml`` of ``walker tune``), or a flat mapping of names."""
     import yaml
 
+    if str(path) in PARAM_SETS:
+        path = PARAM_SETS[str(path)]
+        if path is None:
+            return {}
     data = yaml.safe_load(Path(path).read_text()) or {}
     if not isinstance(data, dict):
         raise ScenarioError(f"{path}: expected a mapping of parameter names")
