@@ -325,7 +325,7 @@ def simulate(scn: ReachScenario, mv: Movements, progress=None, chunk: float = 0.
         t = min(t + chunk, t_end)
         try:
             sim.AdvanceTo(t)
-        except RuntimeError as e:  # e.g. Drake's "Detected NaN in applied generalized force input port"
+        except (RuntimeError, ArithmeticError, ValueError) as e:  # e.g. Drake: "Detected NaN in applied generalized force input port"
             status, reason = "diverged", f"simulation stopped at t = {ctx.get_time():.3f} s: non-finite signal ({e})"
             break
         x = fd.plant.GetPositions(fd.plant.GetMyContextFromRoot(ctx))

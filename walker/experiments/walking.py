@@ -154,7 +154,7 @@ def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> dict
         t = min(t + chunk, scn.duration_s)
         try:
             sim.AdvanceTo(t)
-        except RuntimeError as e:
+        except (RuntimeError, ArithmeticError, ValueError) as e:  # NaN detected by Drake, or a kernel dividing by zero
             reason = f"simulation error ({e})"
             break
         reason = wd.body.failure_reason(pc)
@@ -168,9 +168,10 @@ def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> dict
     t_end = float(ctx.get_time())
     p_end = wd.body.trunk_position(pc)
     fell = reason is not None
+    dist = float(np.hypot(p_end[0] - p0[0], p_end[2] - p0[2]))
     out.update(
         fell=fell, fall_time_s=t_end if fell else None, fall_reason=reason, duration_s=t_end, wall_s=wall,
-        distance_m=float(np.hypot(p_end[0] - p0[0], p_end[2] - p0[2])), body=wd.body,
+        distance_m=dist if np.isfinite(dist) and dist < 1e4 else float("nan"), body=wd.body,
     )
     out["log_period_s"] = scn.log_period_s
     out["markers_at_left_heel_strikes"] = markers_at(wd.body, out["plant_state"], _strikes(out["contact"][:, 0], scn.log_period_s))
