@@ -103,9 +103,11 @@ def test_fixed_trunk_diagram_is_wired_without_loops_and_names_its_blocks():
 def test_committed_diagram_matches_the_generated_one(tmp_path):
     written = write_diagrams(tmp_path)
     names = lambda p: sorted(re.findall(r"name=([A-Za-z0-9_]+)", Path(p).read_text()))  # noqa: E731
-    assert names(tmp_path / "fixed_trunk.dot") == names(ROOT / "diagrams" / "fixed_trunk.dot"), "run `walker diagram`"
-    assert (tmp_path / "fixed_trunk.svg").read_text().lstrip().startswith(("<?xml", "<svg", "<!DOCTYPE"))
-    assert len(written) == 2
+    for name in ("fixed_trunk", "walking"):
+        assert names(tmp_path / f"{name}.dot") == names(ROOT / "diagrams" / f"{name}.dot"), "run `walker diagram`"
+        assert (tmp_path / f"{name}.svg").read_text().lstrip().startswith(("<?xml", "<svg", "<!DOCTYPE"))
+    assert "stance_reflexes_left" in names(tmp_path / "walking.dot")
+    assert len(written) == 4
 
 
 def _short_centre_out(n_movements, **kw):

@@ -348,10 +348,10 @@ def write_diagrams(out_dir) -> list:
     out.mkdir(parents=True, exist_ok=True)
     q0 = initial_joint_angles()
     sched = MovementSchedule([0.0], [0.5], [q0], np.ones(N_JOINTS))
-    fd = build_fixed_trunk(sched)
+    diagrams = {"fixed_trunk": build_fixed_trunk(sched).diagram, "walking": build_walker().diagram}
     written = []
-    for name, depth in (("fixed_trunk", 1),):
-        dot = fd.diagram.GetGraphvizString(max_depth=depth, options={"plant/split": "I/O"})
+    for name, diagram in diagrams.items():
+        dot = diagram.GetGraphvizString(max_depth=1, options={"plant/split": "I/O"})
         p = out / f"{name}.dot"
         p.write_text(dot)
         written.append(p)
