@@ -98,13 +98,14 @@ class WalkScenario:
 
 
 #: named parameter sets for ``walker walk --params NAME``
-PARAM_SETS = {"authors": None, "drake": DATA_DIR / "params_drake.yaml"}
+PARAM_SETS = {"authors": None, "drake": DATA_DIR / "params_drake.yaml", "drake-cmaes": DATA_DIR / "params_drake_cmaes.yaml"}
 DEFAULT_PARAM_SET = "drake"
 
 
 def load_params_file(path) -> dict:
     """Overrides from ``--params``: a set name (``authors`` = the published 53 values unchanged,
-    ``drake`` = the Drake re-tune of ``walker/data/params_drake.yaml``), a full scenario with a
+    ``drake`` = the Drake re-tune of ``walker/data/params_drake.yaml``, ``drake-cmaes`` = its CMA-ES
+    refinement ``walker/data/params_drake_cmaes.yaml``), a full scenario with a
     ``params`` mapping (e.g. ``best.yaml`` of ``walker tune``), or a flat mapping of names."""
     import yaml
 
@@ -147,6 +148,7 @@ def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> dict
     sim.Initialize()
     pc = wd.plant.GetMyContextFromRoot(ctx)
     p0 = wd.body.trunk_position(pc)
+    p_last = p0
     reason = None
     wall0 = _time.perf_counter()
     t = 0.0
@@ -158,6 +160,9 @@ def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> dict
             reason = f"simulation error ({e})"
             break
         reason = wd.body.failure_reason(pc)
+        p_now = wd.body.trunk_position(pc)
+        if np.all(np.isfinite(p_now)):
+            p_last = p_now
         if reason:
             break
         if progress is not None:
@@ -166,12 +171,12 @@ def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> dict
     out = {name: lg.FindLog(ctx).data().T.copy() for name, lg in wd.loggers.items()}
     out["t"] = wd.loggers["plant_state"].FindLog(ctx).sample_times().copy()
     t_end = float(ctx.get_time())
-    p_end = wd.body.trunk_position(pc)
     fell = reason is not None
-    dist = float(np.hypot(p_end[0] - p0[0], p_end[2] - p0[2]))
+    # a run that ends in NaN reports the distance of its last finite state
+    dist = float(np.hypot(p_last[0] - p0[0], p_last[2] - p0[2]))
     out.update(
         fell=fell, fall_time_s=t_end if fell else None, fall_reason=reason, duration_s=t_end, wall_s=wall,
-        distance_m=dist if np.isfinite(dist) and dist < 1e4 else float("nan"), body=wd.body,
+        distance_m=dist, body=wd.body,
     )
     out["log_period_s"] = scn.log_period_s
     out["markers_at_left_heel_strikes"] = markers_at(wd.body, out["plant_state"], _strikes(out["contact"][:, 0], scn.log_period_s))
