@@ -161,7 +161,8 @@ class Objective:
     * ``default_params`` -- what is tuned when ``--params`` is not given;
     * ``default_overrides`` -- ``key=value`` applied to the schema defaults when no scenario
       file is given;
-    * ``default_bounds`` -- ``{field: (lo, hi)}`` narrower than the fields' ``range``.
+    * ``default_bounds`` -- ``{field: (lo, hi)}`` narrower than the fields' ``range``;
+    * ``default_sigma`` -- CMA's initial step in the normalised space [0, 1].
 
     ``fail_cost`` must exceed every cost a successful evaluation can return.
     """
@@ -173,6 +174,7 @@ class Objective:
     default_params: tuple = ()
     default_overrides: tuple = ()
     default_bounds: dict = {}
+    default_sigma: float = 0.2
 
     def __init__(self, config=None):
         if config is None and self.Config is not None:
@@ -189,6 +191,10 @@ class Objective:
 
     def prepare(self) -> None:
         """Import what ``evaluate`` needs (called once per worker before its first task)."""
+
+    def check(self, scenario) -> None:
+        """Raise ``ValueError`` if this objective cannot evaluate ``scenario`` at all (checked
+        once on the base scenario, before the run starts)."""
 
     def evaluate(self, scenario) -> EvalResult:
         raise NotImplementedError
@@ -300,8 +306,13 @@ class ReachObjective(Objective):
         return ReachScenario
 
     def prepare(self) -> None:
-        from .experiments import reaching  # noqa: F401
         from . import diagrams  # noqa: F401
+        from .experiments import reaching  # noqa: F401
+
+    def check(self, scenario) -> None:
+        if scenario.study not in ("center-out", "sinusoid"):
+            raise ValueError(f"the reach objective runs the center-out or sinusoid study, not {scenario.study!r} "
+                             f"(--set study=sinusoid)")
 
     def evaluate(self, scenario) -> EvalResult:
         from . import analysis
@@ -341,7 +352,8 @@ class WalkingCost:
     so that (as long as Σ w_k T_k < c0) every fall still costs more than every gait:
 
     * speed: ``(v - target_speed)²`` [m²/s²], v = ``speed_m_s`` or ``distance_m / duration_s``;
-    * effort: mean over time and muscles of the squared activation (``effort`` or ``activation``);
+    * effort: mean over time and muscles of the squared activation (``effort``, ``activation``,
+      else the stimulation);
     * tracking: RMSE [rad] of the mean left stride (hip pitch, knee, ankle) against the human
       reference of :func:`human_reference_stride`.
     """
@@ -405,6 +417,9 @@ class WalkingObjective(Objective):
     name = "walking"
     description = "paper eq. 22-23 on a walking simulation (walker.experiments.walking)"
     Config = WalkingCost
+    #: the start is the authors' optimum; a gain's range is (0, 10 x nominal), so 0.05 of the
+    #: range is about half the nominal value
+    default_sigma = 0.05
 
     @property
     def schema(self):

@@ -9,18 +9,20 @@
                 [--out DIR] [--resume] [--list]
 
 **Parameters.** The search vector is a named subset of the float fields of the objective's
-scenario schema: dotted names (``sinusoid.frequency_hz``, ``stance.p10``, ``gains[3]`` for an
+scenario schema: dotted names (``params.G_GLU``, ``sinusoid.frequency_hz``, ``gains[3]`` for an
 element of a float list), any nested dataclass field (all bounded float fields under it), or a
-group of the objective (``Objective.groups``, e.g. ``stance_reflexes``). Each parameter has
+group of the objective (``Objective.groups``, e.g. ``stance_reflexes``, ``balance``). Each has
 bounds ``[lo, hi]``: the field's ``range`` metadata, the objective's ``default_bounds``, or
 ``--bound NAME=LO,HI`` (inside the field's range). CMA-ES runs in the normalised space
 ``z = (x - lo) / (hi - lo) ∈ [0, 1]^n`` with cma's ``bounds`` option (``BoundTransform``),
 starting at the base scenario's values; ``--sigma`` is in that normalised space.
 
-**Evaluation.** Each candidate is a plain scenario dataclass, pickled to a worker which builds
-its own diagram (diagrams do not pickle): :class:`ProcessBackend` (``--workers W``, spawned
-processes, default), :class:`DaskBackend` (``--scheduler ADDRESS``; ``pip install
-'walker[dask]'``), :class:`SerialBackend` (``--workers 0``, in this process, no isolation).
+**Evaluation.** Each candidate travels to a worker as the YAML text of its scenario
+(``dump_scenario``; floats round-trip exactly, and no class needs to pickle); the worker loads
+and checks it and builds its own diagram (diagrams do not pickle): :class:`ProcessBackend`
+(``--workers W``, spawned processes, default), :class:`DaskBackend` (``--scheduler ADDRESS``;
+``pip install 'walker[dask]'``), :class:`SerialBackend` (``--workers 0``, in this process, no
+isolation).
 A candidate that raises, returns a non-finite cost, exceeds ``--timeout`` or kills its
 worker gets ``objective.fail_cost`` (2c₀) and its error is logged; the run goes on (a dead
 worker process: the pool is rebuilt, the candidates that were running with it are re-run one
@@ -54,6 +56,10 @@ interrupted or not, serial or parallel.
     dask worker tcp://HEAD:8786 --nworkers 16 --nthreads 1     # every node (processes: the
                                                                # Python blocks hold the GIL)
     walker tune --scheduler tcp://HEAD:8786 --popsize 32 --out runs/tune --resume
+
+(A scheduler started with ``DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=0`` fails a candidate
+that kills its worker at once instead of after four dead workers.) The result feeds the
+walking model directly: ``walker walk --params runs/tune/best.yaml``.
 """
 from __future__ import annotations
 
@@ -80,13 +86,15 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from .objectives import OBJECTIVES, EvalResult, Objective, get_objective
+from .objectives import OBJECTIVES, EvalResult, Objective
 from .scenario import ScenarioError, dump_scenario, load_scenario, validate
 
 DEFAULT_GENERATIONS = 100
 DEFAULT_SIGMA = 0.2
 DEFAULT_SEED = 1
 DEFAULT_TIMEOUT_S = 600.0
+DASK_CONNECT_TIMEOUT_S = 30.0
+PLOT_EVERY_S = 60.0  # convergence.png during a run (and always at its end)
 CHECKPOINT_VERSION = 1
 
 
@@ -300,9 +308,12 @@ def _tunable_summary(objective, base, limit=24) -> str:
 
 # ====================================================================== evaluation
 class Task(NamedTuple):
+    """One candidate: its key and its scenario as YAML text (``dump_scenario``), which any
+    worker turns back into the identical dataclass (floats round-trip exactly)."""
+
     generation: int
     index: int
-    scenario: object
+    scenario: str
 
 
 class EvaluationTimeout(BaseException):
@@ -372,26 +383,34 @@ def failure(objective_or_cost, error: str, wall_s: float = 0.0) -> dict:
 _PREPARED: set = set()
 
 
+def _prepare(objective: Objective) -> None:
+    key = type(objective).__qualname__
+    if key not in _PREPARED:
+        objective.prepare()
+        _PREPARED.add(key)
+
+
 def evaluate_task(objective: Objective, scenario, timeout=None) -> dict:
     """Evaluate one candidate (in a worker): never raises for the objective's faults.
 
+    ``scenario``: YAML text of ``objective.schema`` (loaded and checked here) or an instance.
     Returns ``{cost, fell, fall_time_s, info, error, wall_s, pid}``; a failure has
     ``cost = objective.fail_cost`` and the error (traceback) in ``error``.
     """
     t0 = time.perf_counter()
     try:
         with _time_limit(timeout):
-            key = type(objective).__qualname__
-            if key not in _PREPARED:
-                objective.prepare()
-                _PREPARED.add(key)
-            validate(scenario)
+            _prepare(objective)
+            if isinstance(scenario, str):
+                scenario = load_scenario(objective.schema, scenario)
+            else:
+                validate(scenario)
             r = objective.evaluate(scenario)
             if not isinstance(r, EvalResult):
                 raise TypeError(f"{type(objective).__name__}.evaluate returned {type(r).__name__}, not EvalResult")
             cost = float(r.cost)
-    except EvaluationTimeout as e:
-        return failure(objective, f"EvaluationTimeout: {e}", time.perf_counter() - t0)
+    except EvaluationTimeout:
+        return failure(objective, f"EvaluationTimeout: timed out after {timeout:g} s", time.perf_counter() - t0)
     except Exception:
         return failure(objective, traceback.format_exc(limit=8), time.perf_counter() - t0)
     wall = time.perf_counter() - t0
@@ -405,10 +424,7 @@ def evaluate_task(objective: Objective, scenario, timeout=None) -> dict:
 
 
 def _warm(objective: Objective, pause: float = 0.05) -> int:
-    key = type(objective).__qualname__
-    if key not in _PREPARED:
-        objective.prepare()
-        _PREPARED.add(key)
+    _prepare(objective)
     time.sleep(pause)
     return os.getpid()
 
@@ -463,6 +479,10 @@ class ProcessBackend:
         self._procs.update(getattr(self._ex, "_processes", None) or {})
 
     def _exit_codes(self) -> list:
+        deadline = time.monotonic() + 2.0  # a dying process closes its pipes before its exit status exists
+        for p in self._procs.values():
+            with contextlib.suppress(Exception):
+                p.join(max(deadline - time.monotonic(), 0.0))
         codes = [p.exitcode for p in self._procs.values() if p.exitcode is not None]
         return sorted(set(codes), key=lambda c: (c == -signal.SIGTERM, c))
 
@@ -485,25 +505,34 @@ class ProcessBackend:
         pending, suspects = deque(tasks), deque()
         inflight: dict = {}  # future -> (task, submitted at)
         alone = None  # the suspect running in isolation
+
+        def submit(queue: deque):
+            t = queue[0]
+            inflight[self._ex.submit(evaluate_task, objective, t.scenario, self.timeout)] = (t, time.monotonic())
+            queue.popleft()
+            return t
+
         try:
             while pending or suspects or inflight:
                 if self._ex is None:
                     self._start(objective)
-                if suspects:
-                    if not inflight:
-                        alone = suspects.popleft()
-                        inflight[self._ex.submit(evaluate_task, objective, alone.scenario, self.timeout)] = (alone, time.monotonic())
-                else:
-                    alone = None
-                    while pending and len(inflight) < self.workers:
-                        t = pending.popleft()
-                        inflight[self._ex.submit(evaluate_task, objective, t.scenario, self.timeout)] = (t, time.monotonic())
+                broken = False
+                try:
+                    if suspects:
+                        if not inflight:
+                            alone = submit(suspects)
+                    else:
+                        alone = None
+                        while pending and len(inflight) < self.workers:
+                            submit(pending)
+                except cf.process.BrokenProcessPool:  # a worker died since the last wait
+                    broken = True
                 self._snapshot()
                 wait_s = 1.0
-                if self.timeout:
+                if self.timeout and inflight:
                     first = min(t0 for _, t0 in inflight.values())
                     wait_s = min(wait_s, max(first + self.timeout + self.grace_s - time.monotonic(), 0.0) + 0.01)
-                done, _ = cf.wait(list(inflight), timeout=wait_s, return_when=cf.FIRST_COMPLETED)
+                done, _ = cf.wait(list(inflight), timeout=0 if broken else wait_s, return_when=cf.FIRST_COMPLETED)
                 lost = []
                 for f in done:
                     task, _ = inflight.pop(f)
@@ -515,7 +544,7 @@ class ProcessBackend:
                     except Exception as e:  # e.g. the scenario does not pickle
                         r = failure(objective, f"could not run the evaluation: {type(e).__name__}: {e}")
                     on_result(task, r)
-                if lost:
+                if lost or broken:
                     lost += [task for task, _ in inflight.values()]
                     inflight.clear()
                     codes = self._exit_codes()
@@ -555,10 +584,14 @@ class DaskBackend:
     """Dask distributed (``--scheduler tcp://HOST:PORT`` or a ``distributed.Client``).
 
     Every candidate is one task (``pure=False``). The in-worker time limit raises in the
-    worker thread; a task still running ``grace_s`` after its limit (counted from when a
-    worker is seen executing it) gets the fail cost and is cancelled. A task whose worker
-    dies is retried by Dask on another worker and, after the scheduler's
-    ``allowed-failures``, fails with ``KilledWorker`` → fail cost.
+    worker thread (at its next Python bytecode: a Drake simulation with Python blocks is
+    interrupted, a blocking C call is not); a task still running ``grace_s`` after its limit
+    (counted from when a worker is seen executing it) gets the fail cost, is cancelled and
+    its worker is restarted (``Client.restart_workers``: workers need a nanny, the default of
+    ``dask worker``). A task whose worker dies is retried by Dask on other workers; after
+    the scheduler's ``allowed-failures`` (default 3) it fails with ``KilledWorker``. As Dask
+    blames every task that was on a dying worker, such a task is run once more alone, after
+    the others: ``KilledWorker`` again → fail cost.
     """
 
     def __init__(self, scheduler, timeout=None, grace_s=None, poll_s: float = 1.0):
@@ -569,7 +602,8 @@ class DaskBackend:
                               "(the walker[dask] extra)") from e
         self._own = not isinstance(scheduler, distributed.Client)
         try:
-            self.client = distributed.Client(scheduler, timeout=30, set_as_default=False) if self._own else scheduler
+            self.client = distributed.Client(scheduler, timeout=DASK_CONNECT_TIMEOUT_S, set_as_default=False) \
+                if self._own else scheduler
         except OSError as e:
             raise TuningError(f"cannot reach the Dask scheduler at {scheduler}: {e}") from e
         self.timeout = timeout
@@ -578,42 +612,76 @@ class DaskBackend:
         self.description = f"Dask scheduler {self.client.scheduler.address}"
         self._token = os.urandom(4).hex()
 
-    def run(self, objective: Objective, tasks, on_result: OnResult) -> None:
-        import distributed
+    def _submit(self, objective, t: Task):
+        key = f"walker-tune-{self._token}-g{t.generation}-i{t.index}-{time.monotonic_ns()}"
+        return self.client.submit(evaluate_task, objective, t.scenario, self.timeout, key=key, pure=False)
 
-        futs = {}
-        for t in tasks:
-            key = f"walker-tune-{self._token}-g{t.generation}-i{t.index}-{time.monotonic_ns()}"
-            futs[self.client.submit(evaluate_task, objective, t.scenario, self.timeout, key=key, pure=False)] = t
-        started: dict = {}
+    def run(self, objective: Objective, tasks, on_result: OnResult) -> None:
+        futs = {self._submit(objective, t): t for t in tasks}
+        suspects, alone = deque(), None  # KilledWorker blames every task of a dying worker: re-run those alone
+        started: dict = {}  # key -> (first seen executing, worker address), filled by the poller thread
+        stop = threading.Event()
+
+        def poll():  # in a thread: client.run can block for the connect timeout while a worker dies
+            while not stop.wait(self.poll_s):
+                with contextlib.suppress(Exception):
+                    seen = self.client.run(_executing_keys)
+                    now = time.monotonic()
+                    for addr, keys in seen.items():
+                        for k in keys:
+                            started.setdefault(k, (now, addr))
+
+        if self.timeout:
+            threading.Thread(target=poll, daemon=True, name="walker-tune-dask-poll").start()
+        progress, n_started = time.monotonic(), 0
         try:
-            while futs:
-                try:
-                    done, _ = distributed.wait(list(futs), timeout=self.poll_s, return_when="FIRST_COMPLETED")
-                except (TimeoutError, distributed.TimeoutError):
-                    done = []
+            while futs or suspects:
+                if not futs:
+                    alone = suspects.popleft()
+                    futs[self._submit(objective, alone)] = alone
+                done = [f for f in futs if f.done()]  # (distributed.wait needs a default client)
+                if done:
+                    progress = time.monotonic()
+                else:
+                    time.sleep(0.02)
                 for f in done:
                     t = futs.pop(f)
                     try:
                         r = f.result()
                     except Exception as e:  # KilledWorker, a lost or cancelled task…
+                        if type(e).__name__ == "KilledWorker" and t is not alone:
+                            suspects.append(t)
+                            continue
                         r = failure(objective, f"{type(e).__name__}: {e}")
                     on_result(t, r)
                 if self.timeout and futs:
                     now = time.monotonic()
-                    with contextlib.suppress(Exception):
-                        for keys in self.client.run(_executing_keys).values():
-                            for k in keys:
-                                started.setdefault(k, now)
-                    for f in [f for f in futs if now - started.get(f.key, now) > self.timeout + self.grace_s]:
+                    if len(started) != n_started:
+                        n_started, progress = len(started), now
+                    for f in [f for f in futs if f.key in started and now - started[f.key][0] > self.timeout + self.grace_s]:
                         t = futs.pop(f)
                         f.cancel()
+                        addr = started[f.key][1]
+                        try:  # the stuck thread never returns: restart its worker (needs a nanny)
+                            self.client.restart_workers([addr], timeout=120)
+                            what = f"worker {addr} restarted"
+                        except Exception as e:
+                            what = f"could not restart worker {addr}: {type(e).__name__}: {e}"
                         on_result(t, failure(objective, f"EvaluationTimeout: still running {self.timeout + self.grace_s:g} s "
-                                                        f"after it started (time limit {self.timeout:g} s); cancelled"))
+                                                        f"after it started (time limit {self.timeout:g} s); cancelled, {what}"))
+                        progress = time.monotonic()
+                    stall = 2 * (self.timeout + self.grace_s) + 60.0
+                    if futs and now - progress > stall:  # nothing started or finished for that long: give up on them
+                        for f in list(futs):
+                            f.cancel()
+                            on_result(futs.pop(f), failure(objective, f"EvaluationTimeout: no task started or finished on the "
+                                                                      f"cluster for {stall:g} s; cancelled"))
         except BaseException:
             for f in futs:
                 f.cancel()
             raise
+        finally:
+            stop.set()
 
     def close(self) -> None:
         if self._own:
@@ -789,12 +857,16 @@ def _setup(objective, scenario, overrides, params, bounds, cost, popsize, sigma,
         if scenario is None:
             ov = list(obj.default_overrides) + ov
         base = load_scenario(schema, scenario, ov)
+    try:
+        obj.check(base)
+    except ValueError as e:
+        raise TuningError(f"objective {obj.name!r}: {e}") from None
     space = ParameterSpace.resolve(obj, base, params, bounds)
     n = len(space.parameters)
     popsize = int(popsize) if popsize is not None else 4 + int(3 * math.log(n))
     if popsize < 2:
         raise TuningError(f"--popsize must be >= 2, got {popsize}")
-    sigma = float(sigma) if sigma is not None else DEFAULT_SIGMA
+    sigma = float(sigma) if sigma is not None else float(obj.default_sigma)
     if not 0 < sigma <= 1:
         raise TuningError(f"--sigma is a step in the normalised space [0, 1]: need 0 < sigma <= 1, got {sigma:g}")
     seed = int(seed) if seed is not None else DEFAULT_SEED
@@ -803,9 +875,24 @@ def _setup(objective, scenario, overrides, params, bounds, cost, popsize, sigma,
     return _Setup(obj, space, popsize, sigma, seed)
 
 
+class _Randn:
+    """cma's ``randn`` option: a standard-normal source whose state is pickled with the strategy.
+
+    (The default, ``np.random.randn``, is a bound method of numpy's global RandomState: pickling
+    the strategy pickles a *copy* of that RandomState, so a resumed run would draw differently.)
+    """
+
+    def __init__(self, seed: int):
+        self.rs = np.random.RandomState(seed)
+
+    def __call__(self, *shape):
+        return self.rs.standard_normal(shape if shape else None)
+
+
 @contextlib.contextmanager
 def _cma_random(state: dict):
-    """Run CMA's draws on its own saved ``numpy.random`` state (``state["rng"]``)."""
+    """Run whatever cma draws from ``numpy.random`` directly on its own saved state
+    (``state["rng"]``), independent of the objective's or anyone else's use of it."""
     saved = np.random.get_state()
     np.random.set_state(state["rng"])
     try:
@@ -821,8 +908,10 @@ def _new_state(setup: _Setup) -> dict:
     n = len(setup.space.parameters)
     state = {"version": CHECKPOINT_VERSION, "rng": np.random.RandomState(setup.seed).get_state(), "generation": 0,
              "candidates": None, "history": [], "evaluated": [], "best": None, "evaluations": 0, "stop": None}
+    # tolfun off: a generation of equal costs (all failed, all fell at the same point) must not end
+    # the run; 10 flat generations in a row (tolflatfitness) or a collapsed step (tolx) still do
     opts = {"bounds": [[0.0] * n, [1.0] * n], "popsize": setup.popsize, "seed": float("nan"), "verbose": -9,
-            "tolflatfitness": 10}
+            "randn": _Randn(setup.seed), "tolfun": 0, "tolflatfitness": 10}
     with _cma_random(state), _quiet_cma():
         state["es"] = cma.CMAEvolutionStrategy(list(setup.space.z0), setup.sigma, opts)
     return state
@@ -848,170 +937,194 @@ def tune(out_dir, objective="walking", *, scenario=None, overrides=(), params=No
     """Run (or, with ``resume``, continue) a CMA-ES tuning run in ``out_dir``.
 
     Args:
-        objective: a name in :data:`walker.objectives.OBJECTIVES` or an :class:`Objective`.
+        objective: a name in :data:`walker.objectives.OBJECTIVES` or an :class:`Objective`
+            (None on resume: the stored one).
         scenario: base scenario: a YAML file or text, a schema instance, or None (the schema
             defaults plus ``objective.default_overrides``); ``overrides``: ``"key=value"``.
         params: names, prefixes or groups to tune (default ``objective.default_params``).
         bounds: ``{name: (lo, hi)}``; cost: ``"key=value"`` options of ``objective.Config``.
         generations: total generations of the run (default 100; may be raised on resume).
-        popsize, sigma (normalised), seed: CMA-ES settings (cma defaults for popsize).
-        workers / scheduler: local processes (0: in this process) / a Dask scheduler address.
-        timeout: per-evaluation time limit [s] (None or 0: none); grace_s: before a stuck
-            worker is killed.
+        popsize, sigma (normalised; default ``objective.default_sigma``), seed: CMA-ES settings.
+        workers / scheduler: local processes (0: in this process; default: CPU count) / a Dask
+            scheduler address or ``distributed.Client``.
+        timeout: per-evaluation time limit [s] (None or 0: none); grace_s: then how long
+            before a stuck worker is killed.
+        resume: continue the run in ``out_dir``; settings that are given must equal the stored ones.
         on_evaluation: called with every evaluation record after it is logged (a test hook:
-            raising there interrupts the run like a kill would).
+            raising there interrupts the run as a kill would).
 
     Returns a :class:`TuneResult`; everything is also in ``out_dir`` (see the module docstring).
     """
     out = Path(out_dir)
+    setup, generations = _resolve_run(out, resume, objective, scenario, overrides, params, bounds, cost, generations,
+                                      popsize, sigma, seed)
+    backend = make_backend(workers, scheduler, timeout or None, grace_s)  # before any file: a bad scheduler leaves nothing
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        settings = {**setup.to_json(), "generations": generations}
+        _atomic_write_text(out / "run.json", json.dumps(settings, indent=2) + "\n")
+        run = _Run(out, setup, backend, log, on_evaluation)
+        run.loop(generations, plot)
+        backend.close()
+    except BaseException:
+        backend.close() if not isinstance(backend, ProcessBackend) else backend._kill()
+        raise
+    finally:
+        if "run" in locals():
+            run.evlog.close()
+    return run.finish(plot)
+
+
+def _resolve_run(out: Path, resume, objective, scenario, overrides, params, bounds, cost, generations, popsize, sigma,
+                 seed):
+    """The run's settings: from the arguments, or on resume from ``run.json`` (given ones must agree)."""
     run_file = out / "run.json"
     stored = json.loads(run_file.read_text()) if run_file.exists() else None
-    if stored is not None and not resume:
-        raise TuningError(f"{out} already holds a tuning run: continue it with --resume or choose another --out")
-    if stored is not None:
+    if stored is None:
+        setup = _setup(objective if objective is not None else "walking", scenario, overrides, params, bounds, cost,
+                       popsize, sigma, seed)
+        generations = DEFAULT_GENERATIONS if generations is None else int(generations)
+    else:
+        if not resume:
+            raise TuningError(f"{out} already holds a tuning run: continue it with --resume or choose another --out")
         name = objective.name if isinstance(objective, Objective) else objective
         if name is not None and name != stored["objective"]:
             raise TuningError(f"--objective {name} differs from the run in {out} ({stored['objective']})")
         if not isinstance(objective, Objective):
-            objective = stored["objective"]
-        merged_bounds = dict(stored["bounds"])
-        merged_bounds.update(bounds or {})
-        setup = _setup(objective,
-                       scenario if scenario is not None else stored["base_scenario"], overrides,
-                       params or stored["params"], merged_bounds,
-                       cost or (stored["objective_config"] if not isinstance(objective, Objective) else None),
-                       popsize if popsize is not None else stored["popsize"],
-                       sigma if sigma is not None else stored["sigma"],
-                       seed if seed is not None else stored["seed"])
+            objective, cost = stored["objective"], cost or stored["objective_config"]
+        setup = _setup(objective, scenario if scenario is not None else stored["base_scenario"], overrides,
+                       params or stored["params"], {**stored["bounds"], **(bounds or {})}, cost,
+                       stored["popsize"] if popsize is None else popsize, stored["sigma"] if sigma is None else sigma,
+                       stored["seed"] if seed is None else seed)
         now = setup.to_json()
         diff = [k for k in now if now[k] != stored.get(k)]
         if diff:
             raise TuningError(f"these settings differ from the run in {out}: {', '.join(diff)}; drop them to resume, "
                               f"or start a new run with another --out")
-        generations = int(generations if generations is not None else stored.get("generations", DEFAULT_GENERATIONS))
-    else:
-        setup = _setup(objective if objective is not None else "walking", scenario, overrides, params, bounds, cost,
-                       popsize, sigma, seed)
-        generations = int(generations if generations is not None else DEFAULT_GENERATIONS)
+        generations = int(stored.get("generations", DEFAULT_GENERATIONS) if generations is None else generations)
     if generations < 1:
         raise TuningError(f"--generations must be >= 1, got {generations}")
-    settings = setup.to_json()
-    settings["generations"] = generations
-    out.mkdir(parents=True, exist_ok=True)
-    _atomic_write_text(run_file, json.dumps(settings, indent=2) + "\n")
+    return setup, generations
 
-    ckpt = out / "checkpoint.pkl"
-    state = pickle.loads(ckpt.read_bytes()) if ckpt.exists() else _new_state(setup)
-    evlog = EvaluationLog(out / "evaluations.jsonl")
-    resumed = {}
-    if state["candidates"] is not None:  # a generation was interrupted: reuse its logged evaluations
-        g = state["generation"] + 1
-        for rec in evlog.read():
-            if rec["generation"] == g and rec["index"] not in resumed:
-                resumed[rec["index"]] = rec
-    backend = None
-    space, obj = setup.space, setup.objective
-    timeout = timeout or None
-    _say(log, f"walker tune: objective {obj.name}, {len(space.parameters)} parameters, popsize {setup.popsize}, "
-              f"seed {setup.seed}, generations {state['generation']}/{generations} done, output {out}")
-    try:
-        if state["stop"] is not None and set(state["stop"]) == {"generations"}:
-            state["stop"] = None  # only the budget stopped it: a resume may raise --generations
-        while state["stop"] is None:
-            if state["generation"] >= generations:
-                state["stop"] = {"generations": generations}
+
+class _Run:
+    """The generation loop: ask → checkpoint → evaluate (logged one by one) → tell → checkpoint."""
+
+    def __init__(self, out: Path, setup: _Setup, backend, log, on_evaluation):
+        self.out, self.setup, self.backend, self.log, self.on_evaluation = out, setup, backend, log, on_evaluation
+        ckpt = out / "checkpoint.pkl"
+        self.state = pickle.loads(ckpt.read_bytes()) if ckpt.exists() else _new_state(setup)
+        self.evlog = EvaluationLog(out / "evaluations.jsonl")
+        self.resumed = {}  # index -> record of the interrupted generation
+        if self.state["candidates"] is not None:
+            g = self.state["generation"] + 1
+            for rec in self.evlog.read():
+                if rec["generation"] == g:
+                    self.resumed.setdefault(rec["index"], rec)
+        self.announced = False
+        self.plotted = time.monotonic()
+
+    def loop(self, generations: int, plot: bool) -> None:
+        st, sp = self.state, self.setup
+        _say(self.log, f"walker tune: objective {sp.objective.name}, {len(sp.space.parameters)} parameters, popsize "
+                       f"{sp.popsize}, seed {sp.seed}, {st['generation']}/{generations} generations done, output {self.out}")
+        if st["stop"] is not None and set(st["stop"]) == {"generations"}:
+            st["stop"] = None  # only the budget stopped it: a resume may raise --generations
+        while st["stop"] is None:
+            if st["generation"] >= generations:
+                st["stop"] = {"generations": generations}
+                _save_checkpoint(self.out, st)
                 break
-            g = state["generation"] + 1
-            if state["candidates"] is None:
-                with _cma_random(state), _quiet_cma():
-                    state["candidates"] = np.array(state["es"].ask(), float)
-                _save_checkpoint(out, state)
-            Z = state["candidates"]
-            records = {}
-            for i, rec in resumed.items():
-                if i < len(Z) and np.array_equal(np.array(rec["z"], float), Z[i]):
-                    records[i] = rec
-                else:
-                    _say(log, f"walker tune: logged evaluation ({g}, {i}) does not match the checkpoint: evaluating it again")
-            if records:
-                _say(log, f"walker tune: generation {g}: {len(records)} of {len(Z)} evaluations taken from evaluations.jsonl")
-            resumed = {}
-            todo = [Task(g, i, space.scenario(Z[i])) for i in range(len(Z)) if i not in records]
-            t0 = time.perf_counter()
-            if todo:
-                if backend is None:
-                    backend = make_backend(workers, scheduler, timeout, grace_s)
-                    _say(log, f"walker tune: evaluating on {backend.description}")
+            self.generation(generations)
+            if plot and time.monotonic() - self.plotted > PLOT_EVERY_S:
+                plot_convergence(self.out / "convergence.png", st["history"], f"walker tune: {sp.objective.name}")
+                self.plotted = time.monotonic()
 
-                def on_result(task: Task, r: dict, g=g, Z=Z, records=records):
-                    z = Z[task.index]
-                    rec = {"generation": g, "index": task.index, "cost": r["cost"], "fell": r["fell"],
-                           "fall_time_s": r["fall_time_s"], "error": r["error"], "params": space.values(z),
-                           "z": [float(v) for v in z], "wall_s": r["wall_s"], "pid": r["pid"], "info": r["info"]}
-                    evlog.append(rec)
-                    records[task.index] = rec
-                    if r["error"]:
-                        _say(log, f"walker tune: generation {g} candidate {task.index} failed (cost {r['cost']:g}): "
-                                  f"{r['error'].strip().splitlines()[-1]}")
-                    if on_evaluation is not None:
-                        on_evaluation(rec)
+    def generation(self, generations: int) -> None:
+        st, space, obj = self.state, self.setup.space, self.setup.objective
+        g = st["generation"] + 1
+        if st["candidates"] is None:
+            with _cma_random(st), _quiet_cma():
+                st["candidates"] = np.array(st["es"].ask(), float)
+            _save_checkpoint(self.out, st)
+        Z = st["candidates"]
+        records = {}
+        for i, rec in self.resumed.items():
+            if i < len(Z) and np.array_equal(np.array(rec["z"], float), Z[i]):
+                records[i] = rec
+            else:
+                _say(self.log, f"walker tune: logged evaluation ({g}, {i}) does not match the checkpoint: evaluating it again")
+        if records:
+            _say(self.log, f"walker tune: generation {g}: {len(records)} of {len(Z)} evaluations taken from evaluations.jsonl")
+        self.resumed = {}
+        todo = [Task(g, i, dump_scenario(space.scenario(Z[i]))) for i in range(len(Z)) if i not in records]
 
-                backend.run(obj, todo, on_result)
-            wall = time.perf_counter() - t0
-            costs = [records[i]["cost"] for i in range(len(Z))]
-            with _cma_random(state), _quiet_cma():
-                state["es"].tell(list(Z), costs)
-            state["evaluated"].append({"generation": g, "z": Z, "cost": np.array(costs)})
-            state["evaluations"] += len(Z)
-            i_best = int(np.argmin(costs))
-            improved = state["best"] is None or costs[i_best] < state["best"]["cost"]
-            if improved:
-                state["best"] = {"generation": g, "index": i_best, "cost": costs[i_best], "z": Z[i_best].copy(),
-                                 "params": space.values(Z[i_best])}
-            row = {"generation": g, "evaluations": state["evaluations"], "best": float(costs[i_best]),
-                   "median": float(np.median(costs)), "sigma": float(state["es"].sigma),
-                   "best_so_far": float(state["best"]["cost"]), "failures": sum(1 for i in records if records[i]["error"])}
-            state["history"].append(row)
-            state["generation"], state["candidates"] = g, None
-            with _quiet_cma():
-                stop = dict(state["es"].stop())
-            if stop:
-                state["stop"] = _jsonable(stop)
-            elif g >= generations:
-                state["stop"] = {"generations": generations}
-            _save_checkpoint(out, state)
-            write_history(out / "history.csv", state["history"])
-            if improved:
-                _write_best(out, setup, state)
-            rate = len(todo) / wall if todo and wall > 0 else float("nan")
-            _say(log, f"gen {g:4d}/{generations}  evals {state['evaluations']:6d}  best {row['best']:.6g}  "
-                      f"median {row['median']:.6g}  sigma {row['sigma']:.3g}  {rate:.2f} evals/s  "
-                      f"best-so-far {row['best_so_far']:.6g}" + (f"  failed {row['failures']}" if row["failures"] else ""))
-            if plot and g % 10 == 0:
-                plot_convergence(out / "convergence.png", state["history"], f"walker tune: {obj.name}")
-        if backend is not None:
-            backend.close()
-            backend = None
-    finally:
-        if backend is not None:
-            backend.close() if not isinstance(backend, ProcessBackend) else backend._kill()
-        evlog.close()
-    if state["best"] is None:
-        raise TuningError("no generation finished")
-    _write_best(out, setup, state)
-    if plot:
-        plot_convergence(out / "convergence.png", state["history"], f"walker tune: {obj.name}")
-    best = state["best"]
-    es = state["es"]
-    summary = {"objective": obj.name, "generations": state["generation"], "evaluations": state["evaluations"],
-               "stop": state["stop"], "best": {"generation": best["generation"], "index": best["index"],
-                                               "cost": best["cost"], "params": best["params"]},
-               "distribution_mean": space.values(es.result.xfavorite), "sigma": float(es.sigma)}
-    _atomic_write_text(out / "summary.json", json.dumps(_jsonable(summary), indent=2) + "\n")
-    _say(log, f"walker tune: stopped ({', '.join(state['stop'])}); best cost {best['cost']:.6g} "
-              f"(generation {best['generation']}, candidate {best['index']}) → {out / 'best.yaml'}")
-    return TuneResult(out, best["cost"], dict(best["params"]), space.scenario(best["z"]), (best["generation"], best["index"]),
-                      state["generation"], state["evaluations"], dict(state["stop"]), list(state["history"]))
+        def on_result(task: Task, r: dict):
+            z = Z[task.index]
+            rec = {"generation": g, "index": task.index, "cost": r["cost"], "fell": r["fell"],
+                   "fall_time_s": r["fall_time_s"], "error": r["error"], "params": space.values(z),
+                   "z": [float(v) for v in z], "wall_s": r["wall_s"], "pid": r["pid"], "info": r["info"]}
+            self.evlog.append(rec)
+            records[task.index] = rec
+            if r["error"]:
+                _say(self.log, f"walker tune: generation {g} candidate {task.index} failed (cost {r['cost']:g}): "
+                               f"{r['error'].strip().splitlines()[-1]}")
+            if self.on_evaluation is not None:
+                self.on_evaluation(rec)
+
+        t0 = time.perf_counter()
+        if todo:
+            if not self.announced:
+                _say(self.log, f"walker tune: evaluating on {self.backend.description}")
+                self.announced = True
+            self.backend.run(obj, todo, on_result)
+        wall = time.perf_counter() - t0
+        costs = [records[i]["cost"] for i in range(len(Z))]
+        with _cma_random(st), _quiet_cma():
+            st["es"].tell(list(Z), costs)
+        st["evaluated"].append({"generation": g, "z": Z, "cost": np.array(costs)})
+        st["evaluations"] += len(Z)
+        i_best = int(np.argmin(costs))
+        improved = st["best"] is None or costs[i_best] < st["best"]["cost"]
+        if improved:
+            st["best"] = {"generation": g, "index": i_best, "cost": costs[i_best], "z": Z[i_best].copy(),
+                          "params": space.values(Z[i_best])}
+        row = {"generation": g, "evaluations": st["evaluations"], "best": float(costs[i_best]),
+               "median": float(np.median(costs)), "sigma": float(st["es"].sigma),
+               "best_so_far": float(st["best"]["cost"]), "failures": sum(1 for r in records.values() if r["error"])}
+        st["history"].append(row)
+        st["generation"], st["candidates"] = g, None
+        with _quiet_cma():
+            stop = dict(st["es"].stop())
+        if stop:
+            st["stop"] = _jsonable(stop)
+        _save_checkpoint(self.out, st)
+        write_history(self.out / "history.csv", st["history"])
+        if improved:
+            _write_best(self.out, self.setup, st)
+        rate = f"{len(todo) / wall:.2f}" if todo and wall > 0 else "-"
+        _say(self.log, f"gen {g:4d}/{generations}  evals {st['evaluations']:6d}  best {row['best']:.6g}  "
+                       f"median {row['median']:.6g}  sigma {row['sigma']:.3g}  {rate} evals/s  "
+                       f"best-so-far {row['best_so_far']:.6g}" + (f"  failed {row['failures']}" if row["failures"] else ""))
+
+    def finish(self, plot: bool) -> TuneResult:
+        st, space, obj, out = self.state, self.setup.space, self.setup.objective, self.out
+        best = st["best"]
+        if best is None:
+            raise TuningError("no generation finished")
+        _write_best(out, self.setup, st)
+        if plot:
+            plot_convergence(out / "convergence.png", st["history"], f"walker tune: {obj.name}")
+        es = st["es"]
+        summary = {"objective": obj.name, "generations": st["generation"], "evaluations": st["evaluations"],
+                   "stop": st["stop"], "best": {k: best[k] for k in ("generation", "index", "cost", "params")},
+                   "distribution_mean": space.values(es.result.xfavorite), "sigma": float(es.sigma)}
+        _atomic_write_text(out / "summary.json", json.dumps(_jsonable(summary), indent=2) + "\n")
+        _say(self.log, f"walker tune: stopped ({', '.join(st['stop'])}); best cost {best['cost']:.6g} "
+                       f"(generation {best['generation']}, candidate {best['index']}) → {out / 'best.yaml'}")
+        return TuneResult(out, best["cost"], dict(best["params"]), space.scenario(best["z"]),
+                          (best["generation"], best["index"]), st["generation"], st["evaluations"], dict(st["stop"]),
+                          list(st["history"]))
 
 
 def _write_best(out: Path, setup: _Setup, state: dict) -> None:
@@ -1052,11 +1165,13 @@ def add_parser(subparsers) -> None:
     p.add_argument("--scenario", help="YAML base scenario of the objective's schema (default: its defaults)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a base-scenario field")
     p.add_argument("--params", nargs="+", metavar="NAME", help="fields, prefixes or groups to tune (default: the objective's)")
-    p.add_argument("--bound", action="append", default=[], metavar="NAME=LO,HI", help="bounds of a parameter (default: its range)")
+    p.add_argument("--bound", action="append", default=[], metavar="NAME=LO,HI",
+                   help="bounds of a parameter, or of every field of a group/prefix given in --params (default: its range)")
     p.add_argument("--cost", action="append", default=[], metavar="KEY=VALUE", help="cost option of the objective, e.g. speed_weight=10")
     p.add_argument("--generations", type=int, help=f"total generations (default {DEFAULT_GENERATIONS})")
     p.add_argument("--popsize", type=int, help="candidates per generation (default 4 + 3 ln n)")
-    p.add_argument("--sigma", type=float, help=f"initial step in the normalised space [0, 1] (default {DEFAULT_SIGMA})")
+    p.add_argument("--sigma", type=float, help="initial step in the normalised space [0, 1] (default: the objective's, "
+                                               f"{DEFAULT_SIGMA} or 0.05 for walking)")
     p.add_argument("--seed", type=int, help=f"random seed (default {DEFAULT_SEED})")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--workers", type=int, help="local worker processes (default: CPU count; 0 = in this process)")

@@ -58,6 +58,7 @@ ControllerParams = dataclasses.make_dataclass(
     [(n, float, field(float(v), range=_param_range(n, float(v)), doc=f"p{i + 1}")) for i, (n, v) in enumerate(zip(_PNAMES, _PVALUES))],
 )
 ControllerParams.__doc__ = "The authors' 53 optimised parameters (MODEL_SPEC §4.3), named as in flexiblewalker_params.json."
+ControllerParams.__module__ = __name__  # so that scenarios pickle (make_dataclass would say "types")
 
 #: parameter groups for tuning (MODEL_SPEC §4.3 "group" column, merged)
 PARAM_GROUPS = {

@@ -1,0 +1,112 @@
+"""Tuning throughput: evaluations per hour with 1 and 2 local worker processes.
+
+The same candidates (one CMA-ES generation of ``--candidates`` points drawn with a fixed
+seed around the base scenario) are evaluated by :class:`walker.tuning.ProcessBackend`
+with 1 and then 2 workers, exactly as ``walker tune`` evaluates them (scenario → YAML →
+spawned worker → diagram built there → simulation → cost)::
+
+    python benchmarks/tuning.py --out benchmarks/results/tuning.json
+    python benchmarks/tuning.py --objective walking --set duration_s=2 --candidates 8 --out …
+
+Pool start-up (process spawn, imports, numba caches) is timed separately and kept out of
+the rate: a tuning run starts its pool once. ``parallel_efficiency`` =
+(rate with 2 workers / rate with 1 worker) / 2; each rate is the best of ``--repeats``
+measurements taken in alternating order.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def candidates(objective, base, n: int, seed: int):
+    """``n`` scenarios (YAML) of the first CMA-ES generation of ``walker tune`` with ``seed``."""
+    from walker.scenario import dump_scenario
+    from walker.tuning import ParameterSpace, _Setup, _new_state
+
+    space = ParameterSpace.resolve(objective, base)
+    state = _new_state(_Setup(objective, space, n, objective.default_sigma, seed))
+    Z = np.array(state["es"].ask(), float)
+    return space, [dump_scenario(space.scenario(z)) for z in Z]
+
+
+def measure(objective, scenarios, workers: int, timeout: float) -> dict:
+    from walker.tuning import ProcessBackend, Task
+
+    backend = ProcessBackend(workers, timeout=timeout)
+    t0 = time.perf_counter()
+    backend._start(objective)  # spawn + imports + one warm-up call per worker, out of the timing
+    startup = time.perf_counter() - t0
+    # one throw-away evaluation per worker: first-call costs (numba cache loads, Drake's first build)
+    warm = [Task(0, -1 - k, scenarios[0]) for k in range(workers)]
+    backend.run(objective, warm, lambda t, r: None)
+    results = []
+    t0 = time.perf_counter()
+    backend.run(objective, [Task(1, i, s) for i, s in enumerate(scenarios)], lambda t, r: results.append(r))
+    wall = time.perf_counter() - t0
+    backend.close()
+    return {"workers": workers, "wall_s": wall, "pool_startup_s": startup, "evaluations": len(results),
+            "evals_per_hour": 3600.0 * len(results) / wall,
+            "mean_eval_wall_s": float(np.mean([r["wall_s"] for r in results])),
+            "failures": sum(1 for r in results if r["error"]),
+            "costs": [r["cost"] for r in results]}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="benchmarks/results/tuning.json")
+    ap.add_argument("--objective", default="reach", help="reach (1-s sinusoid, default), walking or quadratic")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a base-scenario field")
+    ap.add_argument("--candidates", type=int, default=24)
+    ap.add_argument("--repeats", type=int, default=2, help="measurements per worker count (best is reported)")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--timeout", type=float, default=600.0)
+    args = ap.parse_args(argv)
+
+    from walker.objectives import get_objective
+    from walker.scenario import load_scenario
+
+    obj = get_objective(args.objective)
+    base = load_scenario(obj.schema, None, list(obj.default_overrides) + args.set)
+    space, scenarios = candidates(obj, base, args.candidates, args.seed)
+    runs = {1: [], 2: []}
+    for rep in range(args.repeats):  # alternate the order: 1, 2, 2, 1, …
+        for w in ((1, 2) if rep % 2 == 0 else (2, 1)):
+            runs[w].append(measure(obj, scenarios, w, args.timeout))
+    one, two = (max(runs[w], key=lambda r: r["evals_per_hour"]) for w in (1, 2))
+    assert sorted(one["costs"]) == sorted(two["costs"]), "the same candidates must give the same costs"
+    res = {
+        "evals_per_hour_1_worker": one["evals_per_hour"],
+        "evals_per_hour_2_workers": two["evals_per_hour"],
+        "parallel_efficiency": two["evals_per_hour"] / one["evals_per_hour"] / 2.0,
+        "objective": obj.name,
+        "base_overrides": list(obj.default_overrides) + args.set,
+        "params": space.names,
+        "candidates": args.candidates,
+        "repeats": args.repeats,
+        "best_of_repeats": {"1_worker": {k: v for k, v in one.items() if k != "costs"},
+                            "2_workers": {k: v for k, v in two.items() if k != "costs"}},
+        "evals_per_hour_samples": {f"{w}_worker{'s' if w > 1 else ''}": [r["evals_per_hour"] for r in runs[w]] for w in runs},
+        "machine": {"python": platform.python_version(), "processor": platform.machine(), "cpu_count": os.cpu_count(),
+                    "affinity": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None},
+    }
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(res, indent=2) + "\n")
+    print(json.dumps({k: res[k] for k in ("evals_per_hour_1_worker", "evals_per_hour_2_workers", "parallel_efficiency")},
+                     indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
