@@ -49,9 +49,9 @@ def _walk(args) -> int:
     s = run_walk(scn, out, replay=not args.no_replay)
     keys = ("fell", "fall_time_s", "fall_reason", "duration_s", "distance_m", "speed_m_s", "cadence_steps_per_min",
             "step_length_m", "step_width_m", "stance_fraction", "n_steps", "joint_rmse_normalized", "paper")
-    from .experiments.reaching import _jsonable
+    from .reporting import jsonable
 
-    print(json.dumps(_jsonable({k: s[k] for k in keys}), indent=2))
+    print(json.dumps(jsonable({k: s[k] for k in keys}), indent=2))
     print(f"wrote {out}/", file=sys.stderr)
     return 0
 

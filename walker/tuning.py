@@ -86,6 +86,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
+from .reporting import jsonable as _jsonable
 from .objectives import OBJECTIVES, EvalResult, Objective
 from .scenario import ScenarioError, dump_scenario, load_scenario, validate
 
@@ -357,22 +358,7 @@ def _time_limit(seconds):
             state["done"] = True
 
 
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(x) else None
-    if x is None or isinstance(x, str):
-        return x
-    return repr(x)
+
 
 
 def failure(objective_or_cost, error: str, wall_s: float = 0.0) -> dict:

@@ -36,6 +36,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from .. import analysis, minjerk
 from ..kinematics import ankle_positions, leg_ik
 from ..params import DATA_DIR, JOINTS, N_JOINTS, N_JOINTS_LEG, initial_joint_angles, joint_limits, muscle_constants
+from ..reporting import jsonable, progress_printer
 from ..scenario import field
 
 STUDIES = ("center-out", "sinusoid", "random")
@@ -171,9 +172,6 @@ class MovementSchedule(Diagram):
         b.ExportOutput(demux.get_output_port(1), "phase")
         b.ExportOutput(mask_src.get_output_port(), "swing_mask")
         b.BuildInto(self)
-
-    def index(self, t: float) -> int:
-        return max(int(np.searchsorted(self.starts, t + 1e-9, side="right")) - 1, 0)
 
     @property
     def end_time(self) -> float:
@@ -354,13 +352,9 @@ def movement_windows(mv: Movements, t: np.ndarray):
     return [(t >= t0 - 1e-9) & (t <= t0 + T + 1e-9) for t0, T in zip(mv.starts, mv.durations)]
 
 
-def evaluate_joint_errors(mv, t, q_leg, planned):
-    """Per-movement nRMSE (n, 4) and raw RMSE (n, 4)."""
-    rows_n, rows_r = [], []
-    for m in movement_windows(mv, t):
-        rows_r.append(analysis.rmse(q_leg[m], planned[m]))
-        rows_n.append(analysis.joint_nrmse(q_leg[m], planned[m]))
-    return np.array(rows_n), np.array(rows_r)
+def movement_joint_rmse(mv, t, q_leg, planned) -> np.ndarray:
+    """Raw joint RMSE of every movement (n, 4) [rad], for the path-length correlations."""
+    return np.array([analysis.rmse(q_leg[m], planned[m]) for m in movement_windows(mv, t)])
 
 
 def _joint_dict(v):
@@ -379,7 +373,7 @@ def center_out_metrics(mv: Movements, t, q_leg, leg: str) -> dict:
         lengths.append(analysis.path_length(p_plan[m]))
         rmse_cart.append(float(analysis.rmse(np.linalg.norm(p_act[m] - p_plan[m], axis=1), 0.0)))
         nrmse_path.append(analysis.path_nrmse(p_act[m], p_plan[m]))
-    _, joint_rmse = evaluate_joint_errors(mv, t, q_leg, planned)
+    joint_rmse = movement_joint_rmse(mv, t, q_leg, planned)
     R, p, corr_j = None, None, None
     if len(lengths) >= 3:  # a correlation needs three movements
         R, p = analysis.pearson(lengths, rmse_cart)
@@ -411,7 +405,7 @@ def random_sequence_metrics(mv: Movements, t, q_leg, leg: str) -> dict:
     """Per-joint nRMSE over the sequence (paper Fig. 5) and per-movement raw errors for correlations."""
     planned = planned_trajectory(mv, t, leg)
     m_all = (t >= mv.settle - 1e-9) & (t <= mv.end_time + 1e-9)
-    _, rr = evaluate_joint_errors(mv, t, q_leg, planned)
+    rr = movement_joint_rmse(mv, t, q_leg, planned)
     p_act, p_plan = ankle_positions(q_leg, leg), ankle_positions(planned, leg)
     lengths, cart = [], []
     for m in movement_windows(mv, t):
@@ -486,23 +480,6 @@ def authors_metrics(study: str) -> dict:
 
 
 # ---------------------------------------------------------------- running a study
-def _progress_printer(label: str):
-    import sys
-
-    state = {"last": -1.0}
-
-    def report(t, t_end):
-        frac = t / t_end
-        if frac - state["last"] >= 0.05 or t >= t_end - 1e-9:
-            state["last"] = frac
-            sys.stderr.write(f"\r{label}: {100 * frac:5.1f} %  (t = {t:6.2f} / {t_end:.2f} s)")
-            if t >= t_end - 1e-9:
-                sys.stderr.write("\n")
-            sys.stderr.flush()
-
-    return report
-
-
 def _random_job(args):
     scn, T, index = args
     mv = random_movements(scn, T, index)
@@ -539,7 +516,7 @@ def run_study(scn: ReachScenario, out_dir, *, replay: bool = True, quiet: bool =
     summary = {"study": scn.study, "leg": scn.leg, "paper": PAPER[scn.study]}
     if scn.study in ("center-out", "sinusoid"):
         mv = center_out_movements(scn) if scn.study == "center-out" else sinusoid_movements(scn)
-        res = simulate(scn, mv, progress=None if quiet else _progress_printer(scn.study))
+        res = simulate(scn, mv, progress=None if quiet else progress_printer(scn.study))
         t, q = res["t"], res["joint_state"][:, :N_JOINTS]
         q_leg = q[:, sl]
         n_done = int(np.sum(mv.starts + mv.durations <= res["sim_s"] + 1e-9))
@@ -647,7 +624,7 @@ def run_study(scn: ReachScenario, out_dir, *, replay: bool = True, quiet: bool =
             q8 = np.tile(initial_joint_angles(), (int(w.sum()), 1))
             q8[:, sl] = pick["q_leg"][w]
             write_replay(out / "replay.html", pick["t"][w], q8, fixed_trunk=True, trunk_position=(0.0, scn.trunk_height_m, 0.0))
-    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2))
+    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2))
     return summary
 
 
@@ -655,17 +632,3 @@ def _joint_names():
     from ..params import JOINT_NAMES
 
     return JOINT_NAMES
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        return None if not np.isfinite(x) else float(x)
-    if isinstance(x, np.integer):
-        return int(x)
-    return x

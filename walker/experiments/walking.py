@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..reporting import jsonable, progress_printer
 from ..params import DATA_DIR, JOINTS, LEGS, N_JOINTS, raw, reflex_parameters
 from ..scenario import ScenarioError, field
 
@@ -319,20 +320,6 @@ def analyse_gait(res: dict, steady_after: float) -> dict:
 
 
 # ------------------------------------------------------------------------ outputs
-def _progress(label):
-    state = {"next": 0.0}
-
-    def report(t, t_end):
-        if t >= state["next"] or t >= t_end - 1e-9:
-            state["next"] = t + 1.0
-            sys.stderr.write(f"\r{label}: t = {t:7.2f} / {t_end:.2f} s")
-            if t >= t_end - 1e-9:
-                sys.stderr.write("\n")
-            sys.stderr.flush()
-
-    return report
-
-
 def write_mot(path, t, angles: dict):
     """OpenSim motion file of clinical joint angles (degrees) of both legs."""
     names = list(angles)
@@ -346,14 +333,13 @@ def write_mot(path, t, angles: dict):
 def run_walk(scn: WalkScenario, out_dir, *, replay: bool = True, quiet: bool = False) -> dict:
     """Simulate, analyse and write every output of ``walker walk`` into ``out_dir``."""
     from .. import plots
-    from ..experiments.reaching import _jsonable
     from ..params import MUSCLE_NAMES
     from ..scenario import dump_scenario
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     dump_scenario(scn, out / "scenario.yaml")
-    res = simulate_walk(scn, progress=None if quiet else _progress("walk"))
+    res = simulate_walk(scn, progress=None if quiet else progress_printer("walk"))
     if res["fell"] and not quiet:
         sys.stderr.write(f"\nfell at t = {res['fall_time_s']:.2f} s: {res['fall_reason']}\n")
     gait = analyse_gait(res, min(scn.steady_after_s, 0.5 * res["duration_s"]))
@@ -365,7 +351,7 @@ def run_walk(scn: WalkScenario, out_dir, *, replay: bool = True, quiet: bool = F
         "human": HUMAN, "paper": PAPER,
         "wall_s": res["wall_s"], "realtime_factor": res["duration_s"] / max(res["wall_s"], 1e-9),
     }
-    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2))
+    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2))
     t, x = res["t"], res["plant_state"]
     body = res["body"]
     q8 = x[:, body.q_joint_index]
