@@ -15,4 +15,4 @@ def test_notebook_runs_in_short_mode(path, tmp_path, monkeypatch):
     nb = nbformat.read(path, as_version=4)
     assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code"), "strip outputs before committing"
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
-    assert (tmp_path / "movement_time_study.png").exists() or "movement_time" not in path.name
+    assert (tmp_path / (path.stem + ".png")).exists(), "every notebook saves its figure under its own name"
