@@ -16,6 +16,16 @@ REALISED = dict(color="tab:blue", lw=1.2)
 PLANNED = dict(color="k", ls="--", lw=0.9)
 
 
+def _save(fig, path, dpi=120, title=None):
+    """Finish a figure: optional suptitle, tight layout, write ``path``, close; returns the path."""
+    if title is not None:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return Path(path)
+
+
 def ankle_paths(path, p_act, p_plan, title=""):
     """Paper Fig. 3: ankle paths in 3-D, side (sagittal) and top (horizontal) views.
 
@@ -39,11 +49,7 @@ def ankle_paths(path, p_act, p_plan, title=""):
         a.set_ylabel("y up [m]" if j == 1 else "z right [m]")
         a.set_title(name)
         a.grid(alpha=0.3)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path, 120, title)
 
 
 def joint_trajectories(path, t, q_act, q_plan, title="", t_window=None):
@@ -57,11 +63,7 @@ def joint_trajectories(path, t, q_act, q_plan, title="", t_window=None):
         ax.grid(alpha=0.3)
     axes[0].legend(loc="upper right", fontsize=8)
     axes[-1].set_xlabel("time [s]")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path, 120, title)
 
 
 def error_vs_movement_time(path, movement_time, nrmse: dict, nrmse_sd: dict | None = None, authors: dict | None = None, title=""):
@@ -85,10 +87,7 @@ def error_vs_movement_time(path, movement_time, nrmse: dict, nrmse_sd: dict | No
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path, 120)
 
 
 def muscle_signals(path, t, stimulation, force, names, title=""):
@@ -103,11 +102,7 @@ def muscle_signals(path, t, stimulation, force, names, title=""):
     axes[0].legend(ncol=6, fontsize=7)
     for a in axes:
         a.grid(alpha=0.3)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path, 110, title)
 
 
 def gait_cycle(path, gc: dict, human: dict, summary: dict):
@@ -130,11 +125,7 @@ def gait_cycle(path, gc: dict, human: dict, summary: dict):
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     sp = summary.get("speed_m_s")
-    fig.suptitle(f"steady walking, {summary.get('n_cycles', 0)} cycles" + (f", {sp:.2f} m/s" if sp else ""))
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path, 120, f"steady walking, {summary.get('n_cycles', 0)} cycles" + (f", {sp:.2f} m/s" if sp else ""))
 
 
 def walking_timeseries(path, t, p_T, contact, angles: dict, summary: dict):
@@ -159,8 +150,4 @@ def walking_timeseries(path, t, p_T, contact, angles: dict, summary: dict):
     for a in axes:
         a.grid(alpha=0.3)
     title = "fell at t = %.2f s: %s" % (summary["fall_time_s"], summary["fall_reason"]) if summary["fell"] else "walked %.1f s" % summary["duration_s"]
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path, 110, title)
