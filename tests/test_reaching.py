@@ -181,3 +181,14 @@ def test_cli_writes_every_output_of_a_short_study(tmp_path):
     again = load_scenario(R.ReachScenario, tmp_path / "scenario.yaml")
     assert again.sinusoid.duration_s == 1.0
     assert main(["reach", "sinusoid", "--out", str(tmp_path / "x"), "--set", "leg=middle"]) == 2
+
+
+def test_replay_html_contains_the_body_geometry(tmp_path):
+    """The Meshcat replay carries the walker's visual geometry (25 illustration shapes), not an empty scene."""
+    from walker.animation import write_replay
+
+    t = np.linspace(0.0, 0.2, 21)
+    q = np.tile(initial_joint_angles(), (len(t), 1))
+    q[:, 2] -= np.linspace(0, 0.5, len(t))
+    html = write_replay(tmp_path / "r.html", t, q, fixed_trunk=True).read_text()
+    assert html.count("set_object") >= 10

@@ -47,6 +47,16 @@ def write_replay(path, t, q8, *, fixed_trunk: bool = True, trunk_position=(0.0, 
         diagram.ForcedPublish(ctx)
     vis.StopRecording()
     vis.PublishRecording()
+    # a side view that keeps the whole path in frame (Drake world: x forward, y left, z up)
+    if trunk_poses is not None:
+        x0, x1 = float(trunk_poses[0, 4]), float(trunk_poses[-1, 4])
+        y_mid = 0.5 * float(trunk_poses[0, 5] + trunk_poses[-1, 5])
+    else:
+        x0 = x1 = 0.0
+        y_mid = 0.0
+    xm = 0.5 * (x0 + x1)
+    dist = max(3.5, 0.7 * abs(x1 - x0))
+    meshcat.SetCameraPose(np.array([xm + 0.3 * dist, y_mid - dist, 1.6]), np.array([xm, y_mid, 0.9]))
     html = meshcat.StaticHtml()
     Path(path).write_text(html)
     return Path(path)
