@@ -5,7 +5,7 @@ import pytest
 from walker import minjerk
 from walker.body import R_WM, make_controller_plant
 from walker.muscles import moment_arm_matrix
-from walker.params import N_JOINTS, N_MUSCLES, initial_joint_angles, muscle_constants, raw
+from walker.params import N_MUSCLES, initial_joint_angles, muscle_constants, raw
 from walker.supraspinal import (
     FL_FV_FLOOR, ForceDistribution, InverseDynamics, InverseMuscleModel, distribute_forces, distribute_forces_nnls,
 )

@@ -1,5 +1,4 @@
 """Every notebook is executed in its short mode (WALKER_NOTEBOOK_SHORT=1); outputs are not stored."""
-import os
 from pathlib import Path
 
 import nbformat

@@ -60,7 +60,6 @@ class FixedTrunkDiagram:
         """
         q0 = np.asarray(q0, float)
         qd0 = np.zeros(N_JOINTS) if qd0 is None else np.asarray(qd0, float)
-        d = self.diagram
         pc = self.plant.GetMyMutableContextFromRoot(context)
         self.body.set_joint_state(pc, q0, qd0)
         mc = self.muscles.GetMyMutableContextFromRoot(context)
@@ -71,7 +70,6 @@ class FixedTrunkDiagram:
         v_ce0 = self.muscles.GetOutputPort("fiber_velocity").Eval(mc)
         u0 = self.inverse_muscle.GetOutputPort("descending_command").Eval(self.inverse_muscle.GetMyContextFromRoot(context))
         self.reflex.set_initial_state(self.reflex.GetMyMutableContextFromRoot(context), u0, l_ce0, v_ce0)
-        return d
 
 
 @dataclass

@@ -23,7 +23,7 @@ from pydrake.systems.primitives import Multiplexer
 from .body import FOOT_CONTACT_POINTS, R_WM, Body
 from .filters import filtered_derivative, low_pass_filter, lowpass_coefficient
 from .params import JOINTS, LEGS, N_JOINTS, N_JOINTS_LEG, joint_index, mat_file, raw, reflex_parameters
-from .sensors import body_frame_sensors, euler_xyz_intrinsic, raw_sensors, sphere_heights_kernel  # noqa: F401
+from .sensors import raw_sensors, sphere_heights_kernel
 
 _CONTROL = raw()["control"]
 _FSM = _CONTROL["fsm"]

@@ -18,10 +18,9 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.math import SpatialVelocity
+from pydrake.math import RotationMatrix
 from pydrake.multibody.tree import MultibodyForces
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from . import minjerk
 from .params import N_JOINTS, N_JOINTS_LEG, N_MUSCLES, N_MUSCLES_LEG, muscle_constants, raw

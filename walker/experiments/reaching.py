@@ -21,7 +21,6 @@ previous target (at rest) to the new one in the movement time; errors are the
 nRMSE of :mod:`walker.analysis` (RMSE ÷ range of motion).
 """
 
-import dataclasses
 import math
 import time as _time
 from dataclasses import dataclass

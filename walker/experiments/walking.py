@@ -16,7 +16,6 @@ shipped reference has no hip adduction curve, so that entry is ``null``.
 """
 import dataclasses
 import json
-import math
 import sys
 import time as _time
 from dataclasses import dataclass
@@ -25,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..reporting import jsonable, progress_printer
-from ..params import DATA_DIR, JOINTS, LEGS, N_JOINTS, raw, reflex_parameters
+from ..params import DATA_DIR, LEGS, raw, reflex_parameters
 from ..scenario import ScenarioError, field
 
 PAPER = {
@@ -261,7 +260,6 @@ def analyse_gait(res: dict, steady_after: float) -> dict:
     """Spatio-temporal measures, gait cycles and joint nRMSE against the human reference."""
     t, x = res["t"], res["plant_state"]
     body = res["body"]
-    nq = body.plant.num_positions()
     q8 = x[:, body.q_joint_index]
     contact = res["contact"]
     hs = {leg: _strikes(contact[:, k], res["log_period_s"]) for k, leg in enumerate(LEGS)}
