@@ -68,7 +68,7 @@ def test_short_walk_keeps_the_trunk_up_and_alternates_steps(short_walk):
     iq = res["body"].trunk.floating_positions_start()
     height = x[:, iq + 6]  # Drake z = model y
     assert height.min() > 1.25  # trunk COM starts at 1.325 m
-    left, right = (W._strikes(res["contact"][:, k], res["log_period_s"]) for k in (0, 1))
+    left, right = (W.heel_strike_indices(res["contact"][:, k], res["log_period_s"]) for k in (0, 1))
     events = sorted([(i, "L") for i in left] + [(i, "R") for i in right])
     # after the initial right-foot settling, strikes alternate
     legs = [leg for _, leg in events if res["t"][_] > 0.3]

@@ -499,9 +499,9 @@ def _joint_angles(res: dict) -> np.ndarray:
 def _left_heel_strike_times(res: dict, t: np.ndarray) -> np.ndarray:
     if "left_heel_strike_times_s" in res:
         return np.asarray(res["left_heel_strike_times_s"], float)
-    if "contact" in res:
-        f = np.asarray(res["contact"])[:, 0] > 0.5
-        return t[np.flatnonzero(f[1:] & ~f[:-1]) + 1]
+    if "contact" in res:  # the project's debounced gait-event rule, not a second edge detector
+        period = float(t[1] - t[0]) if len(t) > 1 else 1e-3
+        return t[_walking_module().heel_strike_indices(np.asarray(res["contact"])[:, 0], period)]
     raise KeyError("the tracking term needs simulate_walk() to return 'left_heel_strike_times_s' (or 'contact')")
 
 

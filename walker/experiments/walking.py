@@ -132,7 +132,7 @@ def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> dict
     ``distance_m`` (horizontal distance of the trunk COM from its start, the paper's
     x_fall when fallen), ``markers_at_left_heel_strikes`` ((k, 7, 3): Ball_R, ankle_R,
     hip_R, trunk COM, hip_L, Ball_L, ankle_L, model axes), the logs (``t``,
-    ``plant_state``, ``contact``, ``fsm_state``, ``stimulation``, ``muscle_force``,
+    ``plant_state``, ``contact``, ``left_heel_strike_times_s``, ``fsm_state``, ``stimulation``, ``muscle_force``,
     ``body_sensors``, ``target``, ``desired_acceleration``) and ``wall_s``.
     A simulation error (NaN) ends the run as a fall with its message.
     """
@@ -180,7 +180,9 @@ def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> dict
         distance_m=dist, body=wd.body,
     )
     out["log_period_s"] = scn.log_period_s
-    out["markers_at_left_heel_strikes"] = markers_at(wd.body, out["plant_state"], _strikes(out["contact"][:, 0], scn.log_period_s))
+    left = heel_strike_indices(out["contact"][:, 0], scn.log_period_s)
+    out["left_heel_strike_times_s"] = out["t"][left]
+    out["markers_at_left_heel_strikes"] = markers_at(wd.body, out["plant_state"], left)
     return out
 
 
@@ -205,7 +207,9 @@ def heel_strikes(flag: np.ndarray, min_off_samples: int = 1) -> np.ndarray:
 MIN_SWING_S = 0.1
 
 
-def _strikes(contact_col, log_period):
+def heel_strike_indices(contact_col, log_period: float) -> np.ndarray:
+    """Heel strikes of one foot's logged contact flag, debounced by :data:`MIN_SWING_S` (the one
+    gait-event rule of the project: gait analysis, tuning markers and the tracking cost use it)."""
     return heel_strikes(contact_col, max(int(round(MIN_SWING_S / log_period)), 1))
 
 
@@ -262,7 +266,7 @@ def analyse_gait(res: dict, steady_after: float) -> dict:
     body = res["body"]
     q8 = x[:, body.q_joint_index]
     contact = res["contact"]
-    hs = {leg: _strikes(contact[:, k], res["log_period_s"]) for k, leg in enumerate(LEGS)}
+    hs = {leg: heel_strike_indices(contact[:, k], res["log_period_s"]) for k, leg in enumerate(LEGS)}
     steady = {leg: v[t[v] >= steady_after] for leg, v in hs.items()}
     out = {"n_steps": int(len(hs["left"]) + len(hs["right"])), "steady_after_s": steady_after}
     all_hs = np.sort(np.concatenate([steady["left"], steady["right"]]))
@@ -275,12 +279,13 @@ def analyse_gait(res: dict, steady_after: float) -> dict:
         out["speed_m_s"] = float(np.hypot(d[0], d[2]) / (t1 - t0))
         out["cadence_steps_per_min"] = float(60.0 * (len(all_hs) - 1) / (t1 - t0))
         ank = markers_at(body, x, all_hs)[:, [1, 6], :]  # ankle R, ankle L
+        left_set = set(steady["left"])
         heading = d[[0, 2]] / max(np.hypot(d[0], d[2]), 1e-9)
         lengths, widths = [], []
         for k in range(1, len(all_hs)):
             # the leg that struck now is the one whose ankle is further ahead
             a, b = ank[k], ank[k - 1]
-            strike_left = all_hs[k] in set(steady["left"])
+            strike_left = all_hs[k] in left_set
             front = a[1] if strike_left else a[0]
             back = a[0] if strike_left else a[1]
             dv = (front - back)[[0, 2]]
