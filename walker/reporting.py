@@ -43,3 +43,30 @@ def progress_printer(label: str, step_fraction: float = 0.05, stream=None):
             out.flush()
 
     return report
+
+
+#: errors that mean "the simulation diverged": Drake's NaN checks, a compiled kernel dividing by zero
+SIMULATION_ERRORS = (RuntimeError, ArithmeticError, ValueError)
+
+
+def advance_in_chunks(simulator, t_end: float, chunk: float, check=None, progress=None):
+    """Advance ``simulator`` to ``t_end`` in steps of ``chunk`` seconds; returns ``None`` or why it stopped.
+
+    After each chunk ``check(t)`` may return a reason (a string) to stop; a simulation error
+    (:data:`SIMULATION_ERRORS`) stops with its message. ``progress(t, t_end)`` is called after
+    every chunk that did not stop the run.
+    """
+    ctx = simulator.get_context()
+    t = ctx.get_time()
+    while t < t_end - 1e-9:
+        t = min(t + chunk, t_end)
+        try:
+            simulator.AdvanceTo(t)
+        except SIMULATION_ERRORS as e:
+            return f"simulation stopped at t = {ctx.get_time():.3f} s: non-finite signal ({e})"
+        reason = check(t) if check is not None else None
+        if reason:
+            return reason
+        if progress is not None:
+            progress(t, t_end)
+    return None

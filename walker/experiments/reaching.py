@@ -35,7 +35,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from .. import analysis, minjerk
 from ..kinematics import ankle_positions, leg_ik
 from ..params import DATA_DIR, JOINTS, N_JOINTS, N_JOINTS_LEG, initial_joint_angles, joint_limits, muscle_constants
-from ..reporting import jsonable, progress_printer
+from ..reporting import advance_in_chunks, jsonable, progress_printer
 from ..scenario import field
 
 STUDIES = ("center-out", "sinusoid", "random")
@@ -315,28 +315,21 @@ def simulate(scn: ReachScenario, mv: Movements, progress=None, chunk: float = 0.
     sim.Initialize()
     jl = joint_limits()
     t_end = mv.end_time + 1e-9
-    status, reason = "completed", None
-    wall0 = _time.perf_counter()
-    t = 0.0
-    while t < t_end - 1e-9:
-        t = min(t + chunk, t_end)
-        try:
-            sim.AdvanceTo(t)
-        except (RuntimeError, ArithmeticError, ValueError) as e:  # e.g. Drake: "Detected NaN in applied generalized force input port"
-            status, reason = "diverged", f"simulation stopped at t = {ctx.get_time():.3f} s: non-finite signal ({e})"
-            break
-        x = fd.plant.GetPositions(fd.plant.GetMyContextFromRoot(ctx))
-        q = x[fd.body.q_joint_index]
+    pc = fd.plant.GetMyContextFromRoot(ctx)
+
+    def check(t):
+        q = fd.plant.GetPositions(pc)[fd.body.q_joint_index]
         if not np.all(np.isfinite(q)):
-            status, reason = "diverged", f"non-finite joint angle at t = {t:.3f} s"
-            break
+            return f"non-finite joint angle at t = {t:.3f} s"
         bad = (q < jl.q_min - 0.5) | (q > jl.q_max + 0.5)
         if bad.any():
             j = int(np.argmax(bad))
-            status, reason = "diverged", f"joint {j} = {q[j]:.3f} rad more than 0.5 rad outside its range at t = {t:.3f} s"
-            break
-        if progress is not None:
-            progress(t, t_end)
+            return f"joint {j} = {q[j]:.3f} rad more than 0.5 rad outside its range at t = {t:.3f} s"
+        return None
+
+    wall0 = _time.perf_counter()
+    reason = advance_in_chunks(sim, t_end, chunk, check, progress)
+    status = "completed" if reason is None else "diverged"
     wall = _time.perf_counter() - wall0
     logs = {name: lg.FindLog(ctx) for name, lg in fd.loggers.items()}
     out = {"t": logs["joint_state"].sample_times().copy()}

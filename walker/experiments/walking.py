@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..reporting import jsonable, progress_printer
+from ..reporting import advance_in_chunks, jsonable, progress_printer
 from ..params import DATA_DIR, LEGS, raw, reflex_parameters
 from ..scenario import ScenarioError, field
 
@@ -149,25 +149,17 @@ def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> dict
     sim.Initialize()
     pc = wd.plant.GetMyContextFromRoot(ctx)
     p0 = wd.body.trunk_position(pc)
-    p_last = p0
-    reason = None
-    wall0 = _time.perf_counter()
-    t = 0.0
-    while t < scn.duration_s - 1e-9:
-        t = min(t + chunk, scn.duration_s)
-        try:
-            sim.AdvanceTo(t)
-        except (RuntimeError, ArithmeticError, ValueError) as e:  # NaN detected by Drake, or a kernel dividing by zero
-            reason = f"simulation error ({e})"
-            break
-        reason = wd.body.failure_reason(pc)
+    last = {"p": p0}
+
+    def check(t):
         p_now = wd.body.trunk_position(pc)
         if np.all(np.isfinite(p_now)):
-            p_last = p_now
-        if reason:
-            break
-        if progress is not None:
-            progress(ctx.get_time(), scn.duration_s)
+            last["p"] = p_now
+        return wd.body.failure_reason(pc)
+
+    wall0 = _time.perf_counter()
+    reason = advance_in_chunks(sim, scn.duration_s, chunk, check, progress)
+    p_last = last["p"]
     wall = _time.perf_counter() - wall0
     out = {name: lg.FindLog(ctx).data().T.copy() for name, lg in wd.loggers.items()}
     out["t"] = wd.loggers["plant_state"].FindLog(ctx).sample_times().copy()
