@@ -18,8 +18,8 @@ def test_controller_params_default_to_the_authors_53_values():
 
 
 def test_scenario_rejects_bad_periods_and_unknown_parameters(tmp_path):
-    with pytest.raises(ScenarioError, match="whole multiple of 0.0005"):
-        load_scenario(W.WalkScenario, None, ["period_s=0.0007"])
+    with pytest.raises(ScenarioError, match="log_period_s = 0.0015 must be a whole multiple of period_s = 0.001"):
+        load_scenario(W.WalkScenario, None, ["log_period_s=0.0015"])
     with pytest.raises(ScenarioError, match=r"params.G_GLU = -1.0 is out of range"):
         load_scenario(W.WalkScenario, None, ["params.G_GLU=-1.0"])
     f = tmp_path / "p.yaml"

@@ -217,51 +217,50 @@ def test_stance_block_evaluates_the_kernel_and_is_direct_feedthrough():
 # --------------------------------------------------------------------------------------
 # stance delays and wiring (§4.1)
 # --------------------------------------------------------------------------------------
-def test_stance_delays_need_a_period_that_divides_2_5_ms():
-    assert stance_delay_steps(0.0025, 5e-4) == 4  # 5 steps, one of them the hold of the consumer
-    assert stance_delay_steps(0.0175, 5e-4) == 34
-    with pytest.raises(ValueError, match="divides 2.5 ms"):
-        stance_delay_steps(0.0025, 1e-3)
-    with pytest.raises(ValueError, match="divides 2.5 ms"):
-        add_stance_reflexes(DiagramBuilder(), "left", 1e-3, muscle_force=None, fiber_length=None,
-                            body_sensors=None, swing_stimulation=None)
+def test_stance_delay_look_back_and_its_limit():
+    assert [stance_delay_steps(d, 1e-3) for d in (0.0025, 0.005, 0.010, 0.0175)] == [1, 3, 8, 16]
+    assert [stance_delay_steps(d, 5e-4) for d in (0.0025, 0.005, 0.010, 0.0175)] == [3, 8, 18, 33]
+    assert stance_delay_steps(0.0025, 2e-3) == 0  # 2.5 ms at a 2-ms period: the sample of t_k - 4 ms
+    with pytest.raises(ValueError, match="must exceed the neural period"):
+        stance_delay_steps(0.0025, 2.5e-3)
 
 
-class _Ramp(LeafSystem):
-    """y = slope·t + offset (a continuous-time test signal)."""
+class _HeldRamp(LeafSystem):
+    """A discrete source like the muscles: every ``h`` it takes the value offset + slope·t and holds it."""
 
-    def __init__(self, offset, slope):
+    def __init__(self, offset, slope, h):
         super().__init__()
         self._o, self._s = np.asarray(offset, float), np.asarray(slope, float)
-        self.DeclareVectorOutputPort("y", len(self._o), lambda c, o: o.SetFromVector(self._o + self._s * c.get_time()))
+        xd = self.DeclareDiscreteState(len(self._o))
+        self.DeclarePeriodicDiscreteUpdateEvent(h, 0.0, lambda c, d: d.set_value(self._o + self._s * c.get_time()))
+        self.DeclareStateOutputPort("y", xd)
 
 
-def _stance_diagram(leg, sources):
+def _stance_diagram(leg, sources, h):
     b = DiagramBuilder()
     ports = {k: b.AddSystem(s).get_output_port() for k, s in sources.items()}
-    wiring = add_stance_reflexes(b, leg, H, **ports)
-    logs = {name: LogVectorOutput(d.get_output_port(), b, H) for name, d in wiring.delays.items()}
-    logs["contralateral_swing_stimulation"] = LogVectorOutput(
-        wiring.selectors["contralateral_swing_stimulation"].get_output_port(), b, H)
-    logs["stimulation"] = LogVectorOutput(wiring.reflex.GetOutputPort("stimulation"), b, H)
-    return b.Build(), wiring, logs
+    blk = add_stance_reflexes(b, leg, h, **ports)
+    logs = {"delayed": LogVectorOutput(blk.GetOutputPort("delayed_signals"), b, h),
+            "stimulation": LogVectorOutput(blk.GetOutputPort("stimulation"), b, h)}
+    return b.Build(), blk, logs
 
 
-def _sources(kind):
+def _sources(kind, h):
     rng = np.random.default_rng(3)
     base = {"muscle_force": rng.uniform(0, 3000, N_MUSCLES), "fiber_length": rng.uniform(0.03, 0.15, N_MUSCLES),
             "body_sensors": rng.uniform(-0.3, 0.3, 13), "swing_stimulation": rng.uniform(0.001, 1, N_MUSCLES)}
     if kind == "constant":
         return base, {k: ConstantVectorSource(v) for k, v in base.items()}
-    return base, {k: _Ramp(v, np.full(len(v), 1.0)) for k, v in base.items()}
+    return base, {k: _HeldRamp(v, np.full(len(v), 1.0), h) for k, v in base.items()}
 
 
 @pytest.mark.parametrize("leg", ["left", "right"])
-def test_stance_wiring_selects_leg_signs_and_contralateral_swing(leg):
-    base, sources = _sources("constant")
-    diagram, wiring, logs = _stance_diagram(leg, sources)
+def test_stance_block_selects_leg_signs_and_contralateral_swing(leg):
+    h = 1e-3
+    base, sources = _sources("constant", h)
+    diagram, blk, logs = _stance_diagram(leg, sources, h)
     sim = Simulator(diagram)
-    sim.AdvanceTo(0.02)
+    sim.AdvanceTo(0.03)
     sl = slice(0, 11) if leg == "left" else slice(11, 22)
     sc = slice(11, 22) if leg == "left" else slice(0, 11)
     s = -1.0 if leg == "left" else 1.0
@@ -270,41 +269,47 @@ def test_stance_wiring_selects_leg_signs_and_contralateral_swing(leg):
     expected = stance_stimulation(base["muscle_force"][sl], base["muscle_force"][sl], base["muscle_force"][sl],
                                   lnorm, lnorm, -b[9], -b[11], s * b[10], s * b[12], base["swing_stimulation"][sc], P)
     ctx = sim.get_context()
-    S = wiring.reflex.GetOutputPort("stimulation").Eval(wiring.reflex.GetMyContextFromRoot(ctx))
-    np.testing.assert_allclose(S, expected, rtol=1e-12)
-    # before the delays have elapsed every delayed input is 0 (transport-delay start, §4.1)
-    t = logs["trunk_pitch"].FindLog(ctx).sample_times()
-    y = logs["trunk_pitch"].FindLog(ctx).data()[0]
+    bc = blk.GetMyContextFromRoot(ctx)
+    np.testing.assert_allclose(blk.GetOutputPort("stimulation").Eval(bc), expected, rtol=1e-12)
+    np.testing.assert_allclose(blk.modules(bc).sum(axis=0).clip(0.01, 1.0), expected, rtol=1e-12)
+    # before a delay has elapsed its signal is 0 (the Transport Delay's initial output, §4.1)
+    log = logs["delayed"].FindLog(ctx)
+    t, y = log.sample_times(), log.data()[55]  # θ = −TrunkRot_sag, 17.5 ms
     assert np.all(y[t < 0.0175 - 1e-9] == 0.0) and np.all(y[t > 0.0175 + 1e-9] == -b[9])
+    ft = _feedthrough(blk)
+    assert ft[("swing_stimulation", "stimulation")] and sum(ft.values()) == 1
 
 
-def test_stance_delays_deliver_exactly_the_spec_latency_to_a_same_rate_consumer():
-    """Ramp test: what a discrete consumer reads at t_k (a logger samples like a block
-    update) is the source at t_k − Δ: 2.5 / 5 / 10 ms forces, 5 / 10 ms lengths,
-    17.5 ms trunk angles, 2.5 ms trunk rates, 0 for the contralateral swing stimulation."""
-    base, sources = _sources("ramp")
-    diagram, wiring, logs = _stance_diagram("right", sources)
+@pytest.mark.parametrize("h", [1e-3, 5e-4])
+def test_stance_delays_deliver_the_held_source_at_t_minus_delay(h):
+    """Ramp test: a logger samples like a block update, so what it reads at t_k is what the
+    muscles read: each source (a held ramp of the same period, like the muscles and the
+    vestibular filters) as held at t_k − Δ -- 2.5 / 5 / 10 ms forces, 5 / 10 ms lengths,
+    17.5 ms trunk angles, 2.5 ms trunk rates -- and 0 while t_k < Δ."""
+    base, sources = _sources("ramp", h)
+    diagram, blk, logs = _stance_diagram("right", sources, h)
     sim = Simulator(diagram)
     sim.AdvanceTo(0.03)
     ctx = sim.get_context()
     lopt = muscle_constants().l_opt[11:]
     b = base["body_sensors"]
-    cases = {
-        "force_short": (0.0025, base["muscle_force"][11:], 1.0), "force_mid": (0.005, base["muscle_force"][11:], 1.0),
-        "force_long": (0.01, base["muscle_force"][11:], 1.0),
-        "length_mid": (0.005, base["fiber_length"][11:] / lopt, 1.0 / lopt),
-        "length_long": (0.01, base["fiber_length"][11:] / lopt, 1.0 / lopt),
-        "trunk_pitch": (0.0175, -b[9:10], -1.0), "trunk_pitch_rate": (0.0025, -b[11:12], -1.0),
-        "trunk_roll": (0.0175, b[10:11], 1.0), "trunk_roll_rate": (0.0025, b[12:13], 1.0),
-        "contralateral_swing_stimulation": (0.0, base["swing_stimulation"][:11], 1.0),
+    cases = {  # name: (rows of delayed_signals, delay, offset, slope)
+        "force_short": (slice(0, 11), 0.0025, base["muscle_force"][11:], 1.0),
+        "force_mid": (slice(11, 22), 0.005, base["muscle_force"][11:], 1.0),
+        "force_long": (slice(22, 33), 0.01, base["muscle_force"][11:], 1.0),
+        "length_mid": (slice(33, 44), 0.005, base["fiber_length"][11:] / lopt, 1.0 / lopt),
+        "length_long": (slice(44, 55), 0.01, base["fiber_length"][11:] / lopt, 1.0 / lopt),
+        "trunk_pitch": (slice(55, 56), 0.0175, -b[9:10], -1.0), "trunk_pitch_rate": (slice(56, 57), 0.0025, -b[11:12], -1.0),
+        "trunk_roll": (slice(57, 58), 0.0175, b[10:11], 1.0), "trunk_roll_rate": (slice(58, 59), 0.0025, b[12:13], 1.0),
     }
-    for name, (delay, offset, slope) in cases.items():
-        log = logs[name].FindLog(ctx)
-        t, y = log.sample_times(), log.data()
+    log = logs["delayed"].FindLog(ctx)
+    t, y = log.sample_times(), log.data()
+    for name, (rows, delay, offset, slope) in cases.items():
         late = t >= delay - 1e-12
-        expect = offset[:, None] + np.outer(np.broadcast_to(slope, offset.shape), t[late] - delay)
-        np.testing.assert_allclose(y[:, late], expect, atol=1e-12, err_msg=name)
-        assert np.all(y[:, ~late] == 0.0), name
+        held = h * np.floor((t[late] - delay) / h + 1e-9)  # the last source update at or before t_k − Δ
+        expect = offset[:, None] + np.outer(np.broadcast_to(slope, offset.shape), held)
+        np.testing.assert_allclose(y[rows][:, late], expect, atol=1e-12, err_msg=name)
+        assert np.all(y[rows][:, ~late] == 0.0), name
 
 
 # --------------------------------------------------------------------------------------
@@ -565,3 +570,31 @@ def test_contact_sensor_flags_from_sphere_heights(walker_sensors):
     assert ids & set(body.contact_geometries["left"]) and not ids & set(body.contact_geometries["right"])
     assert len(ids & set(body.contact_geometries["left"])) == int((h[0] < r).sum())
     assert all(_feedthrough(contact).values()) and len(_feedthrough(contact)) == 1
+
+
+def test_compiled_kinematics_equal_drakes_on_random_states(walker_sensors):
+    """The vestibular and contact blocks use walker.sensors.chain_kinematics instead of a
+    private plant context: same poses as Drake (to rounding), for random states including a
+    non-unit quaternion (Drake normalises it; so must the kernel)."""
+    from walker.sensors import chain_kinematics
+
+    body, diagram, ctx, pc, vest, _, contact = walker_sensors
+    c = body.chain_constants()
+    rng = np.random.default_rng(7)
+    nq, nv = body.plant.num_positions(), body.plant.num_velocities()
+    ctx2 = body.plant.CreateDefaultContext()
+    frames = [body.trunk.body_frame()] + [jt.child_body().body_frame() for jt in body.joints]
+    for _ in range(5):
+        x = rng.normal(size=nq + nv)
+        x[c[0]:c[0] + 4] *= 1.7
+        body.plant.SetPositionsAndVelocities(ctx2, x)
+        R, p, v, w = chain_kinematics(x, *c)
+        for k, f in enumerate(frames):
+            X = f.CalcPoseInWorld(ctx2)
+            np.testing.assert_allclose(R[k], X.rotation().matrix(), atol=1e-14)
+            np.testing.assert_allclose(p[k], X.translation(), atol=1e-14)
+        V = body.trunk.EvalSpatialVelocityInWorld(ctx2)
+        np.testing.assert_allclose(v, V.translational(), atol=1e-15)
+        np.testing.assert_allclose(w, V.rotational(), atol=1e-15)
+        np.testing.assert_allclose(vest.vestibular.sensors(x), vest.vestibular.sensors_drake(x), atol=1e-12)
+        np.testing.assert_allclose(contact.sphere_heights(x), contact.sphere_heights_drake(x), atol=1e-14)

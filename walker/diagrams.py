@@ -210,8 +210,11 @@ class WalkerDiagram:
     loggers: dict
     period: float
 
-    def initialize(self, context, *, reflex_filters: str = "as_built"):
+    def initialize(self, context, *, reflex_filters: str = "as_built", forward_speed: float | None = None):
         """The walking initial state of MODEL_SPEC §2.9: mid-stride at 1.3 m/s, left foot down.
+
+        ``forward_speed`` [m/s] replaces the forward component of the initial trunk velocity
+        (1.3 m/s); every other state is as recorded (a perturbed start for robustness tests).
 
         ``reflex_filters``: ``"as_built"`` starts the stretch-reflex LPF(u) at the recorded
         ``init_des_left/right`` (an older formula, §2.9), ``"settled"`` at u(0).
@@ -226,7 +229,10 @@ class WalkerDiagram:
         pc = self.plant.GetMyMutableContextFromRoot(context)
         self.body.set_joint_state(pc, q0, np.zeros(N_JOINTS))
         R = RotationMatrix.MakeYRotation(tr["qY0"]) @ RotationMatrix.MakeZRotation(tr["qP0"]) @ RotationMatrix.MakeXRotation(tr["qR0"])
-        self.body.set_trunk_state(pc, tr["position_m"], R, tr["velocity_m_s"], tr["angular_velocity_world_rad_s"])
+        v0 = list(tr["velocity_m_s"])
+        if forward_speed is not None:
+            v0[0] = float(forward_speed)
+        self.body.set_trunk_state(pc, tr["position_m"], R, v0, tr["angular_velocity_world_rad_s"])
         mc = self.core.muscles.GetMyMutableContextFromRoot(context)
         self.core.muscles.set_initial_state(mc, mtu_lengths(q0))
         l_ce0 = self.core.muscles.GetOutputPort("fiber_length").Eval(mc)
@@ -240,10 +246,6 @@ class WalkerDiagram:
         self.core.reflex.set_initial_state(self.core.reflex.GetMyMutableContextFromRoot(context), u0, l_ce0, v_ce0)
 
 
-#: period of the stance-reflex transport delays [s]: divides 2.5 ms (MODEL_SPEC §4.1)
-DELAY_PERIOD = 5e-4
-
-
 def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_substeps: int | None = None,
                  force_distribution: str = "as_built", params=None, log_period: float | None = None,
                  state_estimate_start: str = "as_built") -> WalkerDiagram:
@@ -255,11 +257,11 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_
         plant.state ─► ContactSensor ─► GaitStateMachine ─► phase, swing mask, left_stance, early
         body sensors, FSM ─► BalanceControl ─► swing-leg targets ─► MinimumJerkPlanner
         world sensors ─► InverseDynamics.base_state (trunk pose and velocity)
-        muscle F, l_ce, body sensors ─► transport delays ─► StanceReflexes (left, right)
+        muscle F, l_ce, body sensors ─► DelayedStanceReflexes (left, right: delays + law)
         StanceReflexes, StretchReflex, left_stance ─► LegSelector ─► MuscleBank
 
-    ``period``: plant and block period [s]; the stance-reflex delays run at 0.5 ms so that
-    2.5/5/10/17.5 ms are exact, with the one-period latency of the 1-ms consumer budgeted.
+    ``period``: plant and block period [s]; the stance-reflex delays are exact for the held
+    signals of this period (:func:`walker.stance.stance_delay_steps`).
     ``state_estimate_start``: ``"as_built"`` starts the internal model's q̂ at
     ``init_q_del`` with channels 7–8 (right knee, ankle) at 0 and q̂̇ = 0 (§2.9, §8 item 9),
     ``"settled"`` at q(0).
@@ -277,9 +279,6 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_
         x0 = np.concatenate([initial_joint_angles(), np.zeros(N_JOINTS)])
     else:
         raise ValueError(f"state_estimate_start must be 'as_built' or 'settled', got {state_estimate_start!r}")
-    ratio = period / DELAY_PERIOD
-    if abs(ratio - round(ratio)) > 1e-9:
-        raise ValueError(f"period {period} s must be a whole multiple of the 0.5 ms stance-delay period")
 
     builder = DiagramBuilder()
     body = body_mod.add_body(builder, time_step=period, fixed_trunk=False, ground=True, contact_approximation=contact_solver)
@@ -299,18 +298,16 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_
     builder.Connect(fsm.GetOutputPort("phase"), core.planner.GetInputPort("phase"))
     builder.Connect(fsm.GetOutputPort("swing_mask"), core.planner.GetInputPort("swing_mask"))
 
-    budget = int(round(period / DELAY_PERIOD))
     stance = {}
     for leg in ("left", "right"):
         stance[leg] = add_stance_reflexes(
-            builder, leg, DELAY_PERIOD, muscle_force=core.muscles.GetOutputPort("force"),
+            builder, leg, period, muscle_force=core.muscles.GetOutputPort("force"),
             fiber_length=core.muscles.GetOutputPort("fiber_length"), body_sensors=vest.body_sensors,
-            swing_stimulation=core.reflex.GetOutputPort("stimulation"), params=params, latency_budget_periods=budget,
+            swing_stimulation=core.reflex.GetOutputPort("stimulation"), params=params,
         )
-        stance[leg].reflex.set_name(f"stance_reflexes_{leg}")
     selector = builder.AddNamedSystem("leg_selector", LegSelector())
-    builder.Connect(stance["left"].reflex.GetOutputPort("stimulation"), selector.GetInputPort("stance_stimulation_left"))
-    builder.Connect(stance["right"].reflex.GetOutputPort("stimulation"), selector.GetInputPort("stance_stimulation_right"))
+    builder.Connect(stance["left"].GetOutputPort("stimulation"), selector.GetInputPort("stance_stimulation_left"))
+    builder.Connect(stance["right"].GetOutputPort("stimulation"), selector.GetInputPort("stance_stimulation_right"))
     builder.Connect(core.reflex.GetOutputPort("stimulation"), selector.GetInputPort("swing_stimulation"))
     builder.Connect(fsm.GetOutputPort("left_stance"), selector.GetInputPort("left_stance"))
     builder.Connect(selector.GetOutputPort("stimulation"), core.muscles.GetInputPort("stimulation"))

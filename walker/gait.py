@@ -23,7 +23,7 @@ from pydrake.systems.primitives import Multiplexer
 from .body import FOOT_CONTACT_POINTS, R_WM, Body
 from .filters import filtered_derivative, low_pass_filter, lowpass_coefficient
 from .params import JOINTS, LEGS, N_JOINTS, N_JOINTS_LEG, joint_index, mat_file, raw, reflex_parameters
-from .sensors import raw_sensors, sphere_heights_kernel
+from .sensors import foot_sphere_heights, raw_sensors, sphere_heights_kernel, vestibular_kernel
 
 _CONTROL = raw()["control"]
 _FSM = _CONTROL["fsm"]
@@ -312,9 +312,10 @@ class Vestibular(LeafSystem):
         self._body = body
         self._plant = body.plant
         self._ctx = body.plant.CreateDefaultContext()
-        self._R_MW = R_WM.matrix().T
+        self._R_MW = np.ascontiguousarray(R_WM.matrix().T)
         self._hips = tuple(body.thigh_frames[leg] for leg in LEGS)
         self._ankles = tuple(body.foot_frames[leg] for leg in LEGS)
+        self._chain = body.chain_constants()
         self.state_port = self.DeclareVectorInputPort("state", body.num_plant_states)
         cache = self.DeclareCacheEntry(
             "raw vestibular signals [body 11, world 12]",
@@ -339,7 +340,12 @@ class Vestibular(LeafSystem):
         return self._cache.Eval(context)
 
     def sensors(self, x) -> np.ndarray:
-        """Plain-function form: ``[body 11, world 12]`` for plant state ``x``."""
+        """Plain-function form: ``[body 11, world 12]`` for plant state ``x`` (compiled
+        kinematics, :func:`walker.sensors.vestibular_kernel`; equal to :meth:`sensors_drake`)."""
+        return vestibular_kernel(np.asarray(x, float), *self._chain, self._R_MW)
+
+    def sensors_drake(self, x) -> np.ndarray:
+        """:meth:`sensors` with Drake's kinematics on a private plant context (reference)."""
         plant, ctx = self._plant, self._ctx
         plant.SetPositionsAndVelocities(ctx, x)
         trunk = self._body.trunk
@@ -453,6 +459,7 @@ class ContactSensor(LeafSystem):
         self._ctx = body.plant.CreateDefaultContext()
         self._nq = body.plant.num_positions()
         self._feet = tuple(body.foot_frames[leg] for leg in LEGS)
+        self._chain = None if body.fixed_trunk else body.chain_constants()
         self._points = FOOT_CONTACT_POINTS.T.copy()  # 3×4, foot frame
         self.radius = float(raw()["body"]["foot"]["contact_sphere"]["radius_m"])
         self._ground = float(raw()["contact"]["ground_top_y_m"])
@@ -460,7 +467,14 @@ class ContactSensor(LeafSystem):
         self.contact_port = self.DeclareVectorOutputPort("contact", 2, self._CalcContact)
 
     def sphere_heights(self, x) -> np.ndarray:
-        """2×4 sphere-centre heights above the ground [m] (model y) for plant state ``x``."""
+        """2×4 sphere-centre heights above the ground [m] (model y) for plant state ``x``
+        (compiled kinematics, :func:`walker.sensors.foot_sphere_heights`)."""
+        if self._chain is None:
+            return self.sphere_heights_drake(x)
+        return foot_sphere_heights(np.asarray(x, float), *self._chain, self._points, self._ground)
+
+    def sphere_heights_drake(self, x) -> np.ndarray:
+        """:meth:`sphere_heights` with Drake's kinematics on a private plant context (reference)."""
         self._plant.SetPositions(self._ctx, np.asarray(x)[: self._nq])
         XL, XR = (f.CalcPoseInWorld(self._ctx) for f in self._feet)
         # Drake world z = model y (body.R_WM)

@@ -355,7 +355,11 @@ class WalkingCost:
     * effort: mean over time and muscles of the squared activation (``effort``, ``activation``,
       else the stimulation);
     * tracking: RMSE [rad] of the mean left stride (hip pitch, knee, ankle) against the human
-      reference of :func:`human_reference_stride`.
+      reference of :func:`human_reference_stride`;
+    * gait: ``z_cadence² + z_stance²``, the squared distances of the steady-state cadence and
+      stance fraction from the human means in human SDs (``HUMAN`` of
+      ``walker.experiments.walking``: 114.7 ± 5.6 steps/min, 0.603 ± 0.011); a gait too short to
+      measure counts as :data:`GAIT_MISSING_Z` SDs off in both.
     """
 
     c0: float = field(C0, range=(1.0, 1e6), doc="paper eq. 22 normalisation constant")
@@ -367,7 +371,15 @@ class WalkingCost:
     target_speed_m_s: float = field(1.24, range=(0.0, 5.0), doc="1.24 m/s: Fukuchi et al. 2018, comfortable speed")
     effort_weight: float = field(0.0, range=(0.0, 1e6), doc="weight of the mean squared activation")
     tracking_weight: float = field(0.0, range=(0.0, 1e6), doc="weight of the stride RMSE against the human reference [1/rad]")
+    gait_weight: float = field(0.0, range=(0.0, 1e6), doc="weight of z_cadence² + z_stance² against the human means and SDs")
+    steady_after_s: float = field(4.0, range=(0.0, 3600.0), doc="the gait term measures cadence and stance after this time")
+    start_speeds_m_s: list[float] = field([], range=(0.0, 2.5),
+                                          doc="walk each candidate from each of these initial speeds (initial_speed_m_s) "
+                                              "and average the costs; empty = the scenario's own start")
 
+
+#: z-score given to a cadence or stance fraction that could not be measured (too few steps)
+GAIT_MISSING_Z = 10.0
 
 #: fallback groups of the walking objective (dotted prefixes of WalkScenario fields), used
 #: when ``walker.experiments.walking`` defines neither ``TUNING_GROUPS`` nor ``PARAM_GROUPS``
@@ -441,8 +453,14 @@ class WalkingObjective(Objective):
         _walking_module()
 
     def evaluate(self, scenario) -> EvalResult:
-        res = _walking_module().simulate_walk(scenario)
-        return self.cost_of(res)
+        starts = list(self.config.start_speeds_m_s)
+        if not starts:
+            return self.cost_of(_walking_module().simulate_walk(scenario))
+        import dataclasses
+
+        results = [self.cost_of(_walking_module().simulate_walk(dataclasses.replace(scenario, initial_speed_m_s=v)))
+                   for v in starts]
+        return combine_starts(starts, results)
 
     def cost_of(self, res: dict) -> EvalResult:
         """Eq. 22-23 (plus the weighted terms) of a ``simulate_walk`` result dict."""
@@ -485,7 +503,30 @@ class WalkingObjective(Objective):
                 info["tracking_rmse_rad"] = rmse
                 info["tracking_term"] = c.tracking_weight * rmse
                 cost += info["tracking_term"]
+            if c.gait_weight:
+                W = _walking_module()
+                dur = float(res.get("duration_s", 0.0))
+                gait = W.analyse_gait(res, min(c.steady_after_s, 0.5 * dur))
+                z = []
+                for key in ("cadence_steps_per_min", "stance_fraction"):
+                    v = gait.get(key)
+                    mean, sd = W.HUMAN[key]
+                    z.append(GAIT_MISSING_Z if v is None else (float(v) - mean) / sd)
+                    info[key] = None if v is None else float(v)
+                info["gait_z"] = z
+                info["gait_term"] = c.gait_weight * float(z[0] ** 2 + z[1] ** 2)
+                cost += info["gait_term"]
         return EvalResult(float(cost), fell=fell, fall_time=fall_time, info=info)
+
+
+def combine_starts(starts, results) -> EvalResult:
+    """One candidate walked from several starts: the mean cost; it "fell" if any walk fell
+    (``fall_time``: the earliest fall); ``info["starts"]`` keeps every walk's info."""
+    fell = [r for r in results if r.fell]
+    info = {"starts": [{"initial_speed_m_s": float(v), "cost": r.cost, "fell": r.fell, "fall_time": r.fall_time, **r.info}
+                       for v, r in zip(starts, results)]}
+    return EvalResult(float(np.mean([r.cost for r in results])), fell=bool(fell),
+                      fall_time=min(r.fall_time for r in fell) if fell else None, info=info)
 
 
 def _joint_angles(res: dict) -> np.ndarray:

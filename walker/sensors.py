@@ -137,3 +137,90 @@ def sphere_heights_kernel(R_WF_left, p_WF_left, R_WF_right, p_WF_right, points, 
         for k in range(4):
             out[i, k] = R[2, 0] * points[0, k] + R[2, 1] * points[1, k] + R[2, 2] * points[2, k] + p[2] - ground
     return out
+
+
+# ----------------------------------------------------------------------------------------
+# Compiled forward kinematics of the floating walker (what Vestibular and ContactSensor read)
+# ----------------------------------------------------------------------------------------
+@njit(cache=True)
+def _axis_rotation(axis, q):
+    """Rotation by ``q`` [rad] about the unit ``axis`` (Rodrigues)."""
+    c, s = np.cos(q), np.sin(q)
+    x, y, z = axis[0], axis[1], axis[2]
+    C = 1.0 - c
+    R = np.empty((3, 3))
+    R[0, 0], R[0, 1], R[0, 2] = c + x * x * C, x * y * C - z * s, x * z * C + y * s
+    R[1, 0], R[1, 1], R[1, 2] = y * x * C + z * s, c + y * y * C, y * z * C - x * s
+    R[2, 0], R[2, 1], R[2, 2] = z * x * C - y * s, z * y * C + x * s, c + z * z * C
+    return R
+
+
+@njit(cache=True)
+def _quaternion_rotation(w, x, y, z):
+    """Rotation matrix of a (not necessarily unit) quaternion, as Drake's RotationMatrix(q)."""
+    s = 2.0 / (w * w + x * x + y * y + z * z)
+    R = np.empty((3, 3))
+    R[0, 0], R[0, 1], R[0, 2] = 1.0 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)
+    R[1, 0], R[1, 1], R[1, 2] = s * (x * y + w * z), 1.0 - s * (x * x + z * z), s * (y * z - w * x)
+    R[2, 0], R[2, 1], R[2, 2] = s * (x * z - w * y), s * (y * z + w * x), 1.0 - s * (x * x + y * y)
+    return R
+
+
+@njit(cache=True)
+def chain_kinematics(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB):
+    """World poses of the trunk and of the 8 leg bodies from a floating walker's plant state.
+
+    Args:
+        x: plant state (nq + nv); ``iq``: index in ``x`` of the trunk's quaternion floating
+            joint positions [qw, qx, qy, qz, px, py, pz]; ``iv``: index in ``x`` of its
+            velocities [ω_W, v_W].
+        q_index: (8,) joint-angle slots, order [L HP, L HR, L K, L A, R HP, R HR, R K, R A];
+            each leg is a serial chain trunk → hip → thigh → shank → foot.
+        R_PF, p_PF: (8, 3, 3), (8, 3) joint frame F in the parent body; ``axes`` (8, 3) the
+            revolute axis in F; R_MB, p_MB: the child body frame B in the joint's child frame M.
+
+    Returns:
+        ``(R, p, v_T, w_T)``: (9, 3, 3) and (9, 3) world poses of [trunk, then per leg hip,
+        thigh, shank, foot], the trunk's translational and angular velocity (Drake world).
+    """
+    R = np.empty((9, 3, 3))
+    p = np.empty((9, 3))
+    R[0] = _quaternion_rotation(x[iq], x[iq + 1], x[iq + 2], x[iq + 3])
+    p[0, 0], p[0, 1], p[0, 2] = x[iq + 4], x[iq + 5], x[iq + 6]
+    for leg in range(2):
+        Rp = R[0]
+        pp = p[0]
+        for j in range(4):
+            k = 4 * leg + j
+            R_WF = Rp @ R_PF[k]
+            p_WF = pp + Rp @ p_PF[k]
+            R_WM = R_WF @ _axis_rotation(axes[k], x[q_index[k]])
+            b = 1 + k
+            R[b] = R_WM @ R_MB[k]
+            p[b] = p_WF + R_WM @ p_MB[k]
+            Rp = R[b]
+            pp = p[b]
+    w_T = np.empty(3)
+    v_T = np.empty(3)
+    for i in range(3):
+        w_T[i] = x[iv + i]
+        v_T[i] = x[iv + 3 + i]
+    return R, p, v_T, w_T
+
+
+#: rows of :func:`chain_kinematics` for [left, right] thigh (hip centre) and foot (ankle centre)
+THIGH_ROWS, FOOT_ROWS = (2, 6), (4, 8)
+
+
+@njit(cache=True)
+def vestibular_kernel(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB, R_MW):
+    """:func:`raw_sensors` of plant state ``x`` (compiled kinematics, model axes ``R_MW``)."""
+    R, p, v, w = chain_kinematics(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB)
+    return raw_sensors(R_MW @ p[0], R_MW @ v, R_MW @ w, R_MW @ R[0], R_MW @ p[2], R_MW @ p[6], R_MW @ p[4], R_MW @ p[8])
+
+
+@njit(cache=True)
+def foot_sphere_heights(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB, points, ground):
+    """:func:`sphere_heights_kernel` of plant state ``x`` (compiled kinematics)."""
+    R, p, _, _ = chain_kinematics(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB)
+    return sphere_heights_kernel(R[4], p[4], R[8], p[8], points, ground)

@@ -3,40 +3,36 @@
 * :func:`stance_modules` / :func:`stance_stimulation` -- the five stance reflex modules of
   Song & Geyer (2015) as built in ``nmsRR.slx`` (§4.2), plus the coronal (hip ab/adductor)
   control and the basis stimuli: pure, numba-compiled kernels;
-* :class:`StanceReflexes` -- the kernel as a stateless Drake block for ONE leg; its inputs
-  are the already-delayed sensory signals of §4.1;
-* :func:`add_stance_reflexes` -- wires the selections and the transport delays of §4.1 in
-  front of a :class:`StanceReflexes` block;
+* :class:`StanceReflexes` -- the kernel as a stateless Drake block for ONE leg whose inputs
+  are the already-delayed sensory signals of §4.1 (for analysing the law on its own);
+* :class:`DelayedStanceReflexes` -- the block of the walking diagram: the same law behind the
+  transport delays of §4.1, held as a ring buffer in its discrete state;
+  :func:`add_stance_reflexes` adds and connects one;
 * :class:`LegSelector` -- the Spinal Layer's two switches: per leg the stance or the swing
   stimulation (§5).
 
 Both legs' stance reflexes run at all times (as in the original model); the selector
 decides which leg's output reaches the muscles.
 
-Latency budget of the stance delays
------------------------------------
-A signal read by a discrete block at ``t_k`` and held until ``t_{k+1}`` reaches the next
-block one period late. A Drake ``DiscreteTimeDelay`` of ``n`` steps therefore delivers to
-the muscles (whose update reads the stimulation at ``t_k``) a sample taken ``(n + 1)``
-periods earlier. :func:`add_stance_reflexes` subtracts that period
-(``latency_budget_periods = 1``): with a neural period ``h`` a delay ``Δ`` becomes
-``Δ/h − 1`` steps, so the muscle update at ``t_k`` sees exactly ``x(t_k − Δ)``
-(pinned by a ramp test in ``tests/test_walking_blocks.py``). All stance delays
-(2.5, 5, 10, 17.5 ms) are multiples of 2.5 ms, hence the neural period must divide
-2.5 ms *and* leave at least one step: 0.5 ms (or 1.25, 0.625, 0.25 ms ...) works, 1 ms
-does not (a clear ``ValueError``).
+Transport delays of a discrete model
+------------------------------------
+Every stance source (muscles, vestibular filters) is a discrete block of the neural period
+``h`` whose output is held between updates. The transport delay ``Δ`` of §4.1 (2.5, 5, 10,
+17.5 ms) is therefore realised exactly as "the held value at ``t_k − Δ``" for a consumer
+updating at ``t_k`` (the muscles): with 1 ms that is the sample of ``t_{k−3}`` for 2.5 ms and
+of ``t_{k−18}`` for 17.5 ms (:func:`stance_delay_steps`; pinned by a ramp test in
+``tests/test_walking_blocks.py``). A finer delay grid than ``h`` cannot add information the
+held sources do not carry.
 """
 from __future__ import annotations
 
-from typing import NamedTuple
+import math
 
 import numpy as np
 from numba import njit
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, OutputPort
-from pydrake.systems.primitives import MatrixGain
 
-from .filters import transport_delay
-from .params import LEGS, MUSCLES, N_MUSCLES, N_MUSCLES_LEG, muscle_constants, muscle_index, raw, reflex_parameters
+from .params import LEGS, MUSCLES, N_MUSCLES, N_MUSCLES_LEG, muscle_constants, raw, reflex_parameters
 
 _CLIP = raw()["muscles"]["shared"]["stance_stim_clip"]
 #: stance stimulation limits (§4.2 "Final")
@@ -246,41 +242,180 @@ class StanceReflexes(LeafSystem):
 
 
 # --------------------------------------------------------------------------------------
-# wiring helper
+# the delayed block of the walking diagram
 # --------------------------------------------------------------------------------------
-class StanceReflexWiring(NamedTuple):
-    """What :func:`add_stance_reflexes` added: the block, its delays and its selections."""
-
-    reflex: StanceReflexes
-    #: ``DiscreteTimeDelay`` per block input (``force_short`` ... ``trunk_roll_rate``)
-    delays: dict
-    #: ``MatrixGain`` selections/sign maps feeding the delays (and the contralateral input)
-    selectors: dict
+#: the delay class of each stance signal (§4.1), in the order of a buffer row
+DELAY_OF_CLASS = {"short": DELAY_SHORT, "mid": DELAY_MID, "long": DELAY_LONG, "trunk": DELAY_TRUNK}
+#: layout of one row of the sensory ring buffer: this leg's F_mtu (11), l_ce/l_opt (11), θ, ω, θ_lat, ω_lat
+ROW_SIZE = 2 * N_MUSCLES_LEG + 4
 
 
-def _leg_selection(leg: str, scale=None) -> np.ndarray:
-    """11×22 matrix picking ``leg``'s muscles from a 22-vector (times ``scale``)."""
-    M = np.zeros((N_MUSCLES_LEG, N_MUSCLES))
-    cols = [muscle_index(leg, m) for m in MUSCLES]
-    M[np.arange(N_MUSCLES_LEG), cols] = 1.0 if scale is None else np.asarray(scale, float)[cols]
-    return M
+def stance_delay_steps(delay: float, period: float) -> int:
+    """Ring-buffer look-back (in periods) that delivers a held signal ``delay`` late.
 
+    Every source of the stance reflexes (muscles, vestibular filters) is a discrete block of
+    the same ``period`` whose output is held between its updates (zero-order hold, ZOH). A
+    consumer updating at ``t_k`` must read the held source value at ``t_k − Δ``, i.e. the
+    sample of ``t_j`` with ``j = k − ⌈Δ/h⌉``. The reflex block samples its inputs at its own
+    update (one period old, the value held since the previous update) and its output is read
+    by the muscles one update later, so the newest buffered row at ``t_k`` is ``s_{k−2}``:
+    the look-back is ``⌈Δ/h⌉ − 2`` rows. ``Δ`` must exceed the period.
 
-def stance_delay_steps(delay: float, period: float, latency_budget_periods: int = 1) -> int:
-    """Number of ``DiscreteTimeDelay`` steps for a stance delay (see the module docstring).
-
-    Raises ``ValueError`` unless ``delay`` is a whole multiple of ``period`` leaving at
-    least one step after the latency budget.
+    >>> [stance_delay_steps(d, 1e-3) for d in (0.0025, 0.005, 0.010, 0.0175)]
+    [1, 3, 8, 16]
     """
-    ratio = delay / period
-    n = int(round(ratio))
-    if abs(ratio - n) > 1e-9 or n - latency_budget_periods < 1:
+    n = int(math.ceil(delay / period - 1e-9))
+    if n < 2:
         raise ValueError(
-            f"stance-reflex delay {delay * 1e3:g} ms needs a neural period that divides 2.5 ms and "
-            f"leaves >= 1 delay step after the {latency_budget_periods}-period latency budget "
-            f"(the stance delays are 2.5, 5, 10 and 17.5 ms); period {period * 1e3:g} ms does not -- use 0.5 ms"
+            f"stance-reflex delay {delay * 1e3:g} ms must exceed the neural period {period * 1e3:g} ms "
+            f"(the stance delays are 2.5, 5, 10 and 17.5 ms; use a period below 2.5 ms)"
         )
-    return n - latency_budget_periods
+    return n - 2
+
+
+@njit(cache=True)
+def _push_row(x, row):
+    """Ring buffer ``x = [next slot, rows...]``: write ``row`` at the next slot (in place)."""
+    depth = (x.shape[0] - 1) // row.shape[0]
+    k = int(x[0])
+    n = row.shape[0]
+    x[1 + k * n:1 + (k + 1) * n] = row
+    x[0] = (k + 1) % depth
+
+
+@njit(cache=True)
+def _sensory_row(F, l_ce, body, first, inv_lopt, lat_sign):
+    """This leg's buffer row from the raw 22-/13-vectors (§4.1 signs applied)."""
+    n = 11
+    row = np.empty(2 * n + 4)
+    for i in range(n):
+        row[i] = F[first + i]
+        row[n + i] = l_ce[first + i] * inv_lopt[i]
+    row[2 * n] = -body[9]  # θ = −TrunkRot_sag
+    row[2 * n + 1] = -body[11]  # ω = −TrunkRotVel_sag
+    row[2 * n + 2] = lat_sign * body[10]  # θ_lat,X = s_X·TrunkRot_lat
+    row[2 * n + 3] = lat_sign * body[12]  # ω_lat,X = s_X·TrunkRotVel_lat
+    return row
+
+
+@njit(cache=True)
+def _delayed_signals(x, backs):
+    """The nine delayed signals (§4.1) from the ring buffer ``x``; ``backs`` = look-back rows
+    of the [short, mid, long, trunk] classes. Returns ``(F_short, F_mid, F_long, l_mid,
+    l_long, [θ, ω, θ_lat, ω_lat])``."""
+    n = 11
+    w = 2 * n + 4
+    depth = (x.shape[0] - 1) // w
+    newest = (int(x[0]) - 1) % depth
+
+    def row(b):
+        k = (newest - b) % depth
+        return x[1 + k * w:1 + (k + 1) * w]
+
+    rs, rm, rl, rt = row(backs[0]), row(backs[1]), row(backs[2]), row(backs[3])
+    trunk = np.array([rt[2 * n], rs[2 * n + 1], rt[2 * n + 2], rs[2 * n + 3]])
+    return rs[:n], rm[:n], rl[:n], rm[n:2 * n], rl[n:2 * n], trunk
+
+
+@njit(cache=True)
+def _delayed_stimulation(x, backs, S_sw, other_first, p):
+    F_s, F_m, F_l, l_m, l_l, tr = _delayed_signals(x, backs)
+    return stance_stimulation(F_s, F_m, F_l, l_m, l_l, tr[0], tr[1], tr[2], tr[3], S_sw[other_first:other_first + 11], p)
+
+
+class DelayedStanceReflexes(LeafSystem):
+    r"""One leg's stance reflexes WITH their transport delays (MODEL_SPEC §4.1–4.2), the block
+    the walking diagram uses: the delays of §4.1 as a ring buffer in the block's discrete
+    state (as the Simulink reflex subsystem holds its Transport Delay blocks), the law of
+    :class:`StanceReflexes` (:func:`stance_stimulation`) on the delayed signals.
+
+    Inputs (raw, undelayed): ``muscle_force`` (22) F_mtu [N] (``MuscleBank.force``),
+    ``fiber_length`` (22) l_ce [m] (normalised by l_opt here), ``body_sensors`` (13, the
+    filtered §2.10 vector of :func:`walker.gait.add_vestibular`; TrunkRot_sag/lat and their
+    rates are read) and ``swing_stimulation`` (22, ``StretchReflex.stimulation``: the
+    contralateral 11 enter M4 and the coronal law undelayed).
+
+    Outputs: ``stimulation`` (11) S_st in [0.01, 1] -- from the buffer (state) and the
+    swing stimulation (the only direct feedthrough); ``delayed_signals`` (59) -- what the
+    law reads, ``[F_short, F_mid, F_long, l_mid, l_long (11 each), θ, ω, θ_lat, ω_lat]``, for
+    logging and tests.
+
+    Timing: every ``period`` the block appends the held inputs to its buffer (at ``t = 0`` a
+    row of zeros: nothing was held before the start); the muscles, updating at ``t_k``, then see each signal exactly as
+    held at ``t_k − Δ`` (2.5, 5, 10 or 17.5 ms; :func:`stance_delay_steps`), and 0 for
+    ``t_k < Δ`` (the Transport Delay's initial output). Exact for sources of the same
+    period, which all stance sources are.
+    """
+
+    def __init__(self, leg: str, period: float, params=None):
+        super().__init__()
+        if leg not in LEGS:
+            raise ValueError(f"leg must be one of {LEGS}, got {leg!r}")
+        self.leg = leg
+        self.set_name(f"stance_reflexes_{leg}")
+        self._period = float(period)
+        self._p = np.array(reflex_parameters() if params is None else params, dtype=float)
+        if self._p.shape != (53,):
+            raise ValueError(f"params must hold p1..p53, got shape {self._p.shape}")
+        self.backs = np.array([stance_delay_steps(DELAY_OF_CLASS[c], period) for c in ("short", "mid", "long", "trunk")],
+                              dtype=np.int64)
+        self.depth = int(self.backs.max()) + 1
+        self._first = LEGS.index(leg) * N_MUSCLES_LEG
+        self._other_first = (1 - LEGS.index(leg)) * N_MUSCLES_LEG
+        self._inv_lopt = 1.0 / muscle_constants().l_opt[self._first:self._first + N_MUSCLES_LEG]
+        self._lat_sign = LATERAL_SIGN[leg]
+        self.muscle_force_port = self.DeclareVectorInputPort("muscle_force", N_MUSCLES)
+        self.fiber_length_port = self.DeclareVectorInputPort("fiber_length", N_MUSCLES)
+        self.body_sensors_port = self.DeclareVectorInputPort("body_sensors", 13)
+        self.swing_stimulation_port = self.DeclareVectorInputPort("swing_stimulation", N_MUSCLES)
+        self._xd = self.DeclareDiscreteState(np.zeros(1 + self.depth * ROW_SIZE))
+        # offset 0, not one period: periodic events of one period and offset are simultaneous
+        # only if their time grids are identical (offset h gives h + k h, off by an ulp)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._DoUpdate)
+        self.stimulation_port = self.DeclareVectorOutputPort(
+            "stimulation", N_MUSCLES_LEG, self._CalcStimulation,
+            prerequisites_of_calc={self.xd_ticket(), self.swing_stimulation_port.ticket()},
+        )
+        self.delayed_signals_port = self.DeclareVectorOutputPort(
+            "delayed_signals", 5 * N_MUSCLES_LEG + 4, self._CalcDelayed, prerequisites_of_calc={self.xd_ticket()}
+        )
+
+    @property
+    def params(self) -> np.ndarray:
+        return self._p.copy()
+
+    @property
+    def period(self) -> float:
+        return self._period
+
+    def _DoUpdate(self, context, discrete_state):
+        x = context.get_discrete_state(self._xd).get_value().copy()
+        if context.get_time() < 0.5 * self._period:
+            # the update at t = 0 reads what the sources held before t = 0: the delay line
+            # starts empty instead (the Transport Delay's initial output 0, §4.1)
+            _push_row(x, np.zeros(ROW_SIZE))
+            discrete_state.get_mutable_vector(self._xd).SetFromVector(x)
+            return
+        row = _sensory_row(self.muscle_force_port.Eval(context), self.fiber_length_port.Eval(context),
+                           self.body_sensors_port.Eval(context), self._first, self._inv_lopt, self._lat_sign)
+        _push_row(x, row)
+        discrete_state.get_mutable_vector(self._xd).SetFromVector(x)
+
+    def _CalcStimulation(self, context, output):
+        x = context.get_discrete_state(self._xd).get_value()
+        output.SetFromVector(_delayed_stimulation(x, self.backs, self.swing_stimulation_port.Eval(context),
+                                                  self._other_first, self._p))
+
+    def _CalcDelayed(self, context, output):
+        F_s, F_m, F_l, l_m, l_l, tr = _delayed_signals(context.get_discrete_state(self._xd).get_value(), self.backs)
+        output.SetFromVector(np.concatenate([F_s, F_m, F_l, l_m, l_l, tr]))
+
+    def modules(self, context) -> np.ndarray:
+        """The ``(7, 11)`` module contributions (:func:`stance_modules`) at ``context``."""
+        F_s, F_m, F_l, l_m, l_l, tr = _delayed_signals(context.get_discrete_state(self._xd).get_value(), self.backs)
+        S_sw = self.swing_stimulation_port.Eval(context)
+        return stance_modules(F_s, F_m, F_l, l_m, l_l, tr[0], tr[1], tr[2], tr[3],
+                              S_sw[self._other_first:self._other_first + N_MUSCLES_LEG], self._p)
 
 
 def add_stance_reflexes(
@@ -293,96 +428,25 @@ def add_stance_reflexes(
     body_sensors: OutputPort,
     swing_stimulation: OutputPort,
     params=None,
-    latency_budget_periods: int = 1,
-) -> StanceReflexWiring:
-    """Add :class:`StanceReflexes` for ``leg`` with its selections and transport delays (§4.1).
+) -> DelayedStanceReflexes:
+    """Add :class:`DelayedStanceReflexes` for ``leg`` and connect its four raw inputs (§4.1).
 
     Args:
         builder: the diagram builder.
         leg: ``"left"`` or ``"right"``.
-        period: neural period [s]; must divide 2.5 ms (e.g. 0.5 ms), see the module docstring.
+        period: neural period [s], the period of the sources (muscles, vestibular filters).
         muscle_force: output port, F_mtu of all 22 muscles [N] (``MuscleBank.force``).
-        fiber_length: output port, l_ce of all 22 muscles [m] (``MuscleBank.fiber_length``);
-            normalised by l_opt here.
-        body_sensors: output port, the FILTERED 13-vector body-frame sensors of §2.10
-            (:func:`walker.gait.add_vestibular`); the stance reflexes read TrunkRot_sag,
-            TrunkRot_lat and their rates (already LPF_0.01'd).
-        swing_stimulation: output port, S_sw of all 22 muscles (``StretchReflex.stimulation``);
-            the contralateral leg's 11 are fed undelayed.
+        fiber_length: output port, l_ce of all 22 muscles [m] (``MuscleBank.fiber_length``).
+        body_sensors: output port, the FILTERED 13-vector body-frame sensors of §2.10.
+        swing_stimulation: output port, S_sw of all 22 muscles (``StretchReflex.stimulation``).
         params: p1..p53 (default the optimised set).
-        latency_budget_periods: periods of latency the surrounding discrete path adds (1:
-            the muscles read the held delay output one period later); subtracted from each
-            delay so that the muscle update sees each signal exactly Δ old.
-
-    Returns:
-        :class:`StanceReflexWiring` ``(reflex, delays, selectors)``.
-
-    Signal flow (one C++ ``MatrixGain`` per selection, one ``DiscreteTimeDelay`` per input)::
-
-        muscle_force[leg]        ─► delay 2.5 / 5 / 10 ms ─► force_short / force_mid / force_long
-        fiber_length[leg]/l_opt  ─► delay 5 / 10 ms        ─► length_mid / length_long
-        −TrunkRot_sag            ─► delay 17.5 ms          ─► trunk_pitch
-        −TrunkRotVel_sag         ─► delay 2.5 ms           ─► trunk_pitch_rate
-        s_X·TrunkRot_lat         ─► delay 17.5 ms          ─► trunk_roll
-        s_X·TrunkRotVel_lat      ─► delay 2.5 ms           ─► trunk_roll_rate
-        swing_stimulation[c(leg)]                          ─► contralateral_swing_stimulation
     """
-    if leg not in LEGS:
-        raise ValueError(f"leg must be one of {LEGS}, got {leg!r}")
-    steps = {d: stance_delay_steps(d, period, latency_budget_periods) for d in (DELAY_SHORT, DELAY_MID, DELAY_LONG, DELAY_TRUNK)}
-    other = LEGS[1 - LEGS.index(leg)]
-    s = LATERAL_SIGN[leg]
-    reflex = builder.AddSystem(StanceReflexes(leg, params))
-
-    def trunk_row(slot: int, sign: float) -> np.ndarray:
-        row = np.zeros((1, 13))
-        row[0, slot] = sign
-        return row
-
-    selectors = {
-        "force": MatrixGain(_leg_selection(leg)),
-        "length": MatrixGain(_leg_selection(leg, 1.0 / muscle_constants().l_opt)),
-        "trunk_pitch": MatrixGain(trunk_row(_TRUNK_ROT_SAG, -1.0)),
-        "trunk_pitch_rate": MatrixGain(trunk_row(_TRUNK_VEL_SAG, -1.0)),
-        "trunk_roll": MatrixGain(trunk_row(_TRUNK_ROT_LAT, s)),
-        "trunk_roll_rate": MatrixGain(trunk_row(_TRUNK_VEL_LAT, s)),
-        "contralateral_swing_stimulation": MatrixGain(_leg_selection(other)),
-    }
-    for name, sys in selectors.items():
-        sys.set_name(f"stance_{leg}_select_{name}")
-        builder.AddSystem(sys)
-    builder.Connect(muscle_force, selectors["force"].get_input_port())
-    builder.Connect(fiber_length, selectors["length"].get_input_port())
-    for name in ("trunk_pitch", "trunk_pitch_rate", "trunk_roll", "trunk_roll_rate"):
-        builder.Connect(body_sensors, selectors[name].get_input_port())
-    builder.Connect(swing_stimulation, selectors["contralateral_swing_stimulation"].get_input_port())
-    builder.Connect(
-        selectors["contralateral_swing_stimulation"].get_output_port(),
-        reflex.GetInputPort("contralateral_swing_stimulation"),
-    )
-
-    # (block input, selector, delay [s])
-    plan = (
-        ("force_short", "force", DELAY_SHORT),
-        ("force_mid", "force", DELAY_MID),
-        ("force_long", "force", DELAY_LONG),
-        ("length_mid", "length", DELAY_MID),
-        ("length_long", "length", DELAY_LONG),
-        ("trunk_pitch", "trunk_pitch", DELAY_TRUNK),
-        ("trunk_pitch_rate", "trunk_pitch_rate", DELAY_SHORT),
-        ("trunk_roll", "trunk_roll", DELAY_TRUNK),
-        ("trunk_roll_rate", "trunk_roll_rate", DELAY_SHORT),
-    )
-    delays = {}
-    for port, sel, delay in plan:
-        size = selectors[sel].get_output_port().size()
-        d = transport_delay(steps[delay] * period, size, period)
-        d.set_name(f"stance_{leg}_{port}_delay_{delay * 1e3:g}ms")
-        builder.AddSystem(d)
-        builder.Connect(selectors[sel].get_output_port(), d.get_input_port())
-        builder.Connect(d.get_output_port(), reflex.GetInputPort(port))
-        delays[port] = d
-    return StanceReflexWiring(reflex, delays, selectors)
+    reflex = builder.AddSystem(DelayedStanceReflexes(leg, period, params))
+    builder.Connect(muscle_force, reflex.muscle_force_port)
+    builder.Connect(fiber_length, reflex.fiber_length_port)
+    builder.Connect(body_sensors, reflex.body_sensors_port)
+    builder.Connect(swing_stimulation, reflex.swing_stimulation_port)
+    return reflex
 
 
 # --------------------------------------------------------------------------------------

@@ -81,21 +81,23 @@ class WalkScenario:
     """Scenario of a walking run (every field bounded)."""
 
     duration_s: float = field(20.0, range=(0.01, 7200.0), doc="simulated time")
-    period_s: float = field(1e-3, range=(5e-4, 2e-3), doc="plant and block period; a multiple of 0.5 ms")
+    period_s: float = field(1e-3, range=(5e-4, 2e-3), doc="plant and block period")
     contact_solver: str = field("tamsi", choices=("tamsi", "sap", "similar", "lagged"))
     force_distribution: str = field("as_built", choices=("as_built", "paper", "nnls"))
     muscle_substeps: int = field(0, range=(0, 100), doc="0 = MuscleBank default")
     state_estimate_start: str = field("as_built", choices=("as_built", "settled"))
     reflex_filters: str = field("as_built", choices=("as_built", "settled"))
+    initial_speed_m_s: float = field(1.3, range=(0.0, 2.5), doc="forward trunk velocity at t = 0 (MODEL_SPEC §2.9: 1.3)")
     steady_after_s: float = field(4.0, range=(0.0, 3600.0), doc="gait analysis ignores the start-up before this time")
-    log_period_s: float = field(1e-3, range=(5e-4, 0.05))
+    log_period_s: float = field(1e-3, range=(5e-4, 0.05), doc="a whole multiple of period_s")
     replay_fps: float = field(50.0, range=(1.0, 200.0))
     params: ControllerParams = field(ControllerParams())
 
     def check(self):
-        r = self.period_s / 5e-4
-        if abs(r - round(r)) > 1e-9:
-            raise ScenarioError(f"period_s = {self.period_s} must be a whole multiple of 0.0005 s (the stance-delay period)")
+        r = self.log_period_s / self.period_s
+        if abs(r - round(r)) > 1e-9 or round(r) < 1:
+            raise ScenarioError(f"log_period_s = {self.log_period_s} must be a whole multiple of period_s = {self.period_s} "
+                                f"(the logs sample the held outputs of the discrete blocks)")
 
 
 #: named parameter sets for ``walker walk --params NAME``
@@ -145,7 +147,7 @@ def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> dict
                       state_estimate_start=scn.state_estimate_start)
     sim = Simulator(wd.diagram)
     ctx = sim.get_mutable_context()
-    wd.initialize(ctx, reflex_filters=scn.reflex_filters)
+    wd.initialize(ctx, reflex_filters=scn.reflex_filters, forward_speed=scn.initial_speed_m_s)
     sim.Initialize()
     pc = wd.plant.GetMyContextFromRoot(ctx)
     p0 = wd.body.trunk_position(pc)
