@@ -9,9 +9,13 @@ Measured side by side in one run, so their ratio is meaningful on any machine::
   no controller can beat;
 * ``fixed_trunk_rtf`` — the full fixed-trunk diagram (planner, internal model, stretch
   reflex, 22 muscles) during the centre-out study;
-* ``walking_rtf`` — the walking diagram (default contact solver, TAMSI) from the
-  mid-stride initial state, and ``bare_walking_plant_rtf`` the floating plant alone on the
-  ground at the same step (zero joint torques).
+* ``walking_rtf`` — the walking diagram (default contact solver, TAMSI; the default
+  parameter set of ``walker walk``) over its first 4 s from the mid-stride initial state,
+  and ``bare_walking_plant_rtf`` the floating plant alone on the ground at the same step
+  (zero joint torques).
+
+Each figure is the best of ``--repeats`` runs (``median`` gives the medians; the VM this
+project is developed on varies by ±20 % from run to run).
 """
 from __future__ import annotations
 
@@ -88,8 +92,13 @@ def walking(sim_time: float, contact_solver: str = "tamsi") -> float:
     from pydrake.systems.analysis import Simulator
 
     from walker.diagrams import build_walker
+    from walker.experiments import walking as W
+    from walker.scenario import load_scenario
 
-    wd = build_walker(contact_solver=contact_solver)
+    # the default parameter set of `walker walk`
+    overrides = [f"params.{k}={v}" for k, v in W.load_params_file(W.DEFAULT_PARAM_SET).items()]
+    scn = load_scenario(W.WalkScenario, None, overrides)
+    wd = build_walker(contact_solver=contact_solver, params=W.params_vector(scn.params))
     sim = Simulator(wd.diagram)
     wd.initialize(sim.get_mutable_context())
     sim.Initialize()
@@ -135,6 +144,7 @@ def main(argv=None):
         res["walking_rtf"].append(walking(min(args.sim_time, 4.0)))
         res["bare_walking_plant_rtf"].append(bare_walking_plant(1.0))
     out = {k: max(v) for k, v in res.items()}
+    out["median"] = {k: float(np.median(v)) for k, v in res.items()}
     out["fixed_trunk_over_bare_plant"] = out["fixed_trunk_rtf"] / out["bare_plant_rtf"]
     out["walking_over_bare_walking_plant"] = out["walking_rtf"] / out["bare_walking_plant_rtf"]
     out["contact_solver"] = "tamsi"

@@ -152,3 +152,25 @@ def test_inverse_dynamics_base_state_matches_drake_pose_setters(inv_dyn):
     nq = plant.num_positions()
     fv = slice(nq + inv_dyn._iv, nq + inv_dyn._iv + 6)
     np.testing.assert_allclose(inv_dyn._x[fv], x_ref[fv], atol=1e-12)
+
+
+def test_inverse_dynamics_gravity_as_base_acceleration_equals_drakes_force_elements(inv_dyn):
+    """The block adds gravity as an upward trunk acceleration; Drake's own route
+    (CalcForceElementsContribution + CalcInverseDynamics, trunk unaccelerated) must agree for
+    moving, tilted, rotating trunks and arbitrary joint states."""
+    from pydrake.multibody.tree import MultibodyForces
+
+    plant = inv_dyn._plant
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        base = np.concatenate([[0.1, 1.3, -0.05], rng.normal(0, 1, 3), rng.normal(0, 1, 3), rng.normal(0, 0.3, 3)])
+        q, qd, qdd = initial_joint_angles() + rng.normal(0, 0.3, 8), rng.normal(0, 3, 8), rng.normal(0, 50, 8)
+        tau = inv_dyn.torque(q, qd, base, qdd)
+        ctx = plant.CreateDefaultContext()
+        plant.SetPositionsAndVelocities(ctx, inv_dyn._x)  # the state the block has just written
+        vdot = np.zeros(plant.num_velocities())
+        vdot[inv_dyn._vi] = qdd
+        forces = MultibodyForces(plant)
+        plant.CalcForceElementsContribution(ctx, forces)
+        ref = plant.CalcInverseDynamics(ctx, vdot, forces)[inv_dyn._vi]
+        np.testing.assert_allclose(tau, ref, rtol=1e-9, atol=1e-9)

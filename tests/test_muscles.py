@@ -506,7 +506,9 @@ def test_torque_block():
     tq.GetInputPort("moment_arms").FixValue(ctx, m.moment_arm_matrix(q).ravel())
     tq.GetInputPort("force").FixValue(ctx, F)
     tau = tq.GetOutputPort("joint_torque").Eval(ctx)
-    np.testing.assert_allclose(tau, m.moment_arm_matrix(q) @ F, rtol=1e-14)
+    R = m.moment_arm_matrix(q)
+    # to rounding: the summation order is the kernel's, so allow 1e-14 of the summed |terms|
+    np.testing.assert_allclose(tau, R @ F, rtol=1e-14, atol=1e-14 * np.max(np.abs(R) @ F))
     # §3.2 hip-pitch and hip-roll equations written out for the left leg
     Fl = dict(zip(params.MUSCLES, F[:11]))
     assert tau[0] == pytest.approx(

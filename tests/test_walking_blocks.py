@@ -508,6 +508,7 @@ def test_vestibular_reproduces_the_recorded_initial_sensors(walker_sensors):
     np.testing.assert_allclose(raw_body, mat_file("init_sensor_body")[:11], atol=1e-9)
     np.testing.assert_allclose(raw_world, mat_file("init_sensor_world"), atol=1e-9)
     np.testing.assert_array_equal(vest.vestibular.GetOutputPort("trunk_pitch_roll_raw").Eval(vc), raw_body[9:11])
+    np.testing.assert_array_equal(vest.vestibular.GetOutputPort("raw_sensors").Eval(vc), np.concatenate([raw_body, raw_world]))
     # the filtered outputs start at the recorded filter ICs
     np.testing.assert_array_equal(vest.body_sensors.Eval(vest.body_filter.GetMyContextFromRoot(ctx)), mat_file("init_sensor_body"))
     np.testing.assert_array_equal(vest.world_sensors.Eval(vest.world_filter.GetMyContextFromRoot(ctx)), mat_file("init_sensor_world"))
@@ -537,7 +538,7 @@ def test_vestibular_rates_are_der_then_lpf_of_the_raw_angles(walker_sensors, sta
 def test_vestibular_feedthrough_and_floating_only(walker_sensors):
     body, *_, vest, _, _ = walker_sensors
     ft = _feedthrough(vest.vestibular)
-    assert len(ft) == 3 and all(ft.values())
+    assert len(ft) == 4 and all(ft.values())
     # the filtered outputs are filter states: nothing feeds through add_vestibular's banks
     assert not any(_feedthrough(vest.body_filter).values()) and not any(_feedthrough(vest.world_filter).values())
     fixed_builder = DiagramBuilder()

@@ -506,7 +506,8 @@ class JointLimits(LeafSystem):
 
     def _CalcJointTorque(self, context: Context, output: BasicVector) -> None:
         x = self.joint_state_input.Eval(context)
-        output.SetFromVector(joint_limit_torque(x[:N_JOINTS], x[N_JOINTS:], self._limits))
+        lim = self._limits
+        output.SetFromVector(_joint_limit_kernel(x[:N_JOINTS], x[N_JOINTS:], lim.q_min, lim.q_max, lim.k, lim.w_max))
 
 
 # --------------------------------------------------------------------------------------

@@ -16,14 +16,15 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, OutputPort, ValueProducer
-from pydrake.systems.primitives import Multiplexer
+from pydrake.systems.primitives import MatrixGain, Multiplexer
 
 from .body import FOOT_CONTACT_POINTS, R_WM, Body
 from .filters import filtered_derivative, low_pass_filter, lowpass_coefficient
-from .params import JOINTS, LEGS, N_JOINTS, N_JOINTS_LEG, joint_index, mat_file, raw, reflex_parameters
-from .sensors import foot_sphere_heights, raw_sensors, sphere_heights_kernel, vestibular_kernel
+from .params import LEGS, N_JOINTS, N_JOINTS_LEG, mat_file, raw, reflex_parameters
+from .sensors import foot_contact_flags, foot_sphere_heights, raw_sensors, sphere_heights_kernel, vestibular_kernel
 
 _CONTROL = raw()["control"]
 _FSM = _CONTROL["fsm"]
@@ -66,7 +67,8 @@ class GaitStateMachine(LeafSystem):
 
     Discrete state (3): ``[FSM state 0..3, entry time of that state [s], phase id]``; the
     time in state is ``context time − entry time`` (:meth:`time_in_state`). The phase id
-    counts the transitions, so it changes at every EarlyLate edge.
+    counts the transitions, so it changes at every EarlyLate edge. Each output below is a
+    further state group (:meth:`outputs_of`), written at every transition.
 
     Input ``contact`` (2): [left, right] foot contact flags (:class:`ContactSensor`).
 
@@ -85,21 +87,29 @@ class GaitStateMachine(LeafSystem):
         self.period = float(period)
         self.contact_port = self.DeclareVectorInputPort("contact", 2)
         self._state_index = self.DeclareDiscreteState(np.zeros(3))
+        # every output is a function of the FSM state alone, so each is kept as its own
+        # discrete-state group, rewritten at each transition, and read by a C++ state port
+        self._out_index = {name: self.DeclareDiscreteState(v) for name, v in self.outputs_of(0, 0.0).items()}
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._DoUpdate)
-        from_state = {self.xd_ticket()}
-        self.phase_port = self.DeclareVectorOutputPort("phase", 2, self._CalcPhase, prerequisites_of_calc=from_state)
-        self.left_stance_port = self.DeclareVectorOutputPort(
-            "left_stance", 1, lambda c, o: o.SetAtIndex(0, float(self._fsm(c) < 2)), prerequisites_of_calc=from_state
-        )
-        self.early_port = self.DeclareVectorOutputPort(
-            "early", 1, lambda c, o: o.SetAtIndex(0, float(self._fsm(c) % 2 == 0)), prerequisites_of_calc=from_state
-        )
-        self.swing_mask_port = self.DeclareVectorOutputPort(
-            "swing_mask", N_JOINTS, self._CalcSwingMask, prerequisites_of_calc=from_state
-        )
-        self.state_port = self.DeclareVectorOutputPort(
-            "state", 1, lambda c, o: o.SetAtIndex(0, float(self._fsm(c))), prerequisites_of_calc=from_state
-        )
+        self.phase_port = self.DeclareStateOutputPort("phase", self._out_index["phase"])
+        self.left_stance_port = self.DeclareStateOutputPort("left_stance", self._out_index["left_stance"])
+        self.early_port = self.DeclareStateOutputPort("early", self._out_index["early"])
+        self.swing_mask_port = self.DeclareStateOutputPort("swing_mask", self._out_index["swing_mask"])
+        self.state_port = self.DeclareStateOutputPort("state", self._out_index["state"])
+
+    @staticmethod
+    def outputs_of(fsm_state: int, phase_id: float) -> dict:
+        """The five outputs (see the class docstring) in FSM state ``fsm_state``."""
+        mask = np.zeros(N_JOINTS)
+        swing = 1 if fsm_state < 2 else 0  # left stance -> right leg (index 1) swings
+        mask[swing * N_JOINTS_LEG : (swing + 1) * N_JOINTS_LEG] = 1.0
+        return {
+            "phase": np.array([phase_id, PHASE_DURATION_EARLY if fsm_state % 2 == 0 else PHASE_DURATION_LATE]),
+            "left_stance": np.array([float(fsm_state < 2)]),
+            "early": np.array([float(fsm_state % 2 == 0)]),
+            "swing_mask": mask,
+            "state": np.array([float(fsm_state)]),
+        }
 
     # ---- state access ---------------------------------------------------------------------
     def _fsm(self, context) -> int:
@@ -114,6 +124,8 @@ class GaitStateMachine(LeafSystem):
         if fsm_state not in range(4):
             raise ValueError(f"FSM state must be 0..3, got {fsm_state}")
         context.SetDiscreteState(self._state_index, [float(fsm_state), context.get_time() - time_in_state, phase_id])
+        for name, v in self.outputs_of(fsm_state, phase_id).items():
+            context.SetDiscreteState(self._out_index[name], v)
 
     # ---- dynamics ------------------------------------------------------------------------
     @staticmethod
@@ -132,17 +144,8 @@ class GaitStateMachine(LeafSystem):
         s_next = self.next_state(s, t - t_entry, contact[0] > 0.5, contact[1] > 0.5, tol=0.5 * self.period)
         if s_next != s:
             discrete_state.get_mutable_vector(self._state_index).SetFromVector([float(s_next), t, phase_id + 1.0])
-
-    def _CalcPhase(self, context, output):
-        s = self._fsm(context)
-        phase_id = context.get_discrete_state(self._state_index).GetAtIndex(2)
-        output.SetFromVector([phase_id, PHASE_DURATION_EARLY if s % 2 == 0 else PHASE_DURATION_LATE])
-
-    def _CalcSwingMask(self, context, output):
-        mask = np.zeros(N_JOINTS)
-        swing = 1 if self._fsm(context) < 2 else 0  # left stance -> right leg (index 1) swings
-        mask[swing * N_JOINTS_LEG : (swing + 1) * N_JOINTS_LEG] = 1.0
-        output.SetFromVector(mask)
+            for name, v in self.outputs_of(s_next, phase_id + 1.0).items():
+                discrete_state.get_mutable_vector(self._out_index[name]).SetFromVector(v)
 
 
 # --------------------------------------------------------------------------------------
@@ -160,7 +163,8 @@ D_LEFT, D_RIGHT, V_HEADING = slice(0, 3), slice(3, 6), slice(6, 9)
 TRUNK_ROT_SAG, TRUNK_ROT_LAT, TRUNK_ROT_VEL_SAG, TRUNK_ROT_VEL_LAT = 9, 10, 11, 12
 
 
-def balance_gains(early: bool, p) -> tuple[float, float, float, float, float, float]:
+@njit(cache=True)
+def balance_gains(early, p):
     """Gain scheduling of §6.2: ``(cd, cv, cd_lat, cv_lat, swh, swk)``.
 
     Early swing: ``(p42, p43, p44, p45, p50, p51)``; late: ``(p46, p47, p48, p49, p52, p53)``
@@ -171,7 +175,8 @@ def balance_gains(early: bool, p) -> tuple[float, float, float, float, float, fl
     return p[45], p[46], p[47], p[48], p[51], p[52]
 
 
-def balance_filter_inputs(sensors13, left_stance: bool, early: bool, p) -> tuple[float, float]:
+@njit(cache=True)
+def balance_filter_inputs(sensors13, left_stance, early, p):
     r"""Inputs of the two τ = 0.1 s target filters (MODEL_SPEC §6.3, paper eqs. 1–2).
 
     .. math::
@@ -188,32 +193,38 @@ def balance_filter_inputs(sensors13, left_stance: bool, early: bool, p) -> tuple
     applied after the filter.
     """
     cd, cv, cd_lat, cv_lat, swh, _ = balance_gains(early, p)
-    d_S = sensors13[D_LEFT] if left_stance else sensors13[D_RIGHT]
-    v_h = sensors13[V_HEADING]
-    phi_sag = swh + cv * v_h[0] + cd * (-d_S[0])
-    phi_lat = 0.0 + cv_lat * v_h[2] + cd_lat * (-d_S[2])
+    d0 = 0 if left_stance else 3  # d_L or d_R (slots 0-2 / 3-5)
+    phi_sag = swh + cv * sensors13[6] + cd * (-sensors13[d0])
+    phi_lat = 0.0 + cv_lat * sensors13[8] + cd_lat * (-sensors13[d0 + 2])
     return math.pi - phi_sag + sensors13[TRUNK_ROT_SAG], phi_lat + sensors13[TRUNK_ROT_LAT]
 
 
-def swing_targets(hip_pitch: float, hip_roll: float, left_stance: bool, early: bool, p) -> np.ndarray:
+@njit(cache=True)
+def swing_targets(hip_pitch, hip_roll, left_stance, early, p):
     """The planner's 24-vector target (§6.3) from the filtered hip targets.
 
     ``[angles 8, velocities 8, accelerations 8]``; swing-leg entries: hip pitch
     (θ̃_HP, 0, 0), hip roll (±θ̃_HR, 0, 0) with "−" for the LEFT swing leg, knee
     (swk, 0, 0), ankle (1.4 rad, 20 rad/s, 20 rad/s² early / 100 rad/s² late: hard-coded
     in the original, §8 item 6). Stance-leg entries are 0 (the planner masks them).
+    Joint slots: :data:`walker.params.JOINTS` per leg, left leg first.
     """
     swk = balance_gains(early, p)[5]
-    swing = "right" if left_stance else "left"
+    first = N_JOINTS_LEG if left_stance else 0  # the swing leg's hip pitch
     tgt = np.zeros(3 * N_JOINTS)
-    i = {j: joint_index(swing, j) for j in JOINTS}
-    tgt[i["hip_pitch"]] = hip_pitch
-    tgt[i["hip_roll"]] = hip_roll if swing == "right" else -hip_roll
-    tgt[i["knee"]] = swk
-    tgt[i["ankle"]] = ANKLE_TARGET_ANGLE
-    tgt[N_JOINTS + i["ankle"]] = ANKLE_TARGET_VELOCITY
-    tgt[2 * N_JOINTS + i["ankle"]] = ANKLE_TARGET_ACCEL_EARLY if early else ANKLE_TARGET_ACCEL_LATE
+    tgt[first] = hip_pitch
+    tgt[first + 1] = hip_roll if left_stance else -hip_roll
+    tgt[first + 2] = swk
+    tgt[first + 3] = ANKLE_TARGET_ANGLE
+    tgt[N_JOINTS + first + 3] = ANKLE_TARGET_VELOCITY
+    tgt[2 * N_JOINTS + first + 3] = ANKLE_TARGET_ACCEL_EARLY if early else ANKLE_TARGET_ACCEL_LATE
     return tgt
+
+
+@njit(cache=True)
+def _balance_step(x, a, sensors13, left_stance, early, p):
+    u_hp, u_hr = balance_filter_inputs(sensors13, left_stance, early, p)
+    return np.array([a * x[0] + (1.0 - a) * u_hp, a * x[1] + (1.0 - a) * u_hr])
 
 
 class BalanceControl(LeafSystem):
@@ -262,9 +273,9 @@ class BalanceControl(LeafSystem):
 
     def _DoUpdate(self, context, discrete_state):
         left_stance, early = self._flags(context)
-        u = balance_filter_inputs(self.body_sensors_port.Eval(context), left_stance, early, self._p)
         x = context.get_discrete_state(self._state_index).get_value()
-        discrete_state.get_mutable_vector(self._state_index).SetFromVector(self._a * x + (1.0 - self._a) * np.asarray(u))
+        discrete_state.get_mutable_vector(self._state_index).SetFromVector(
+            _balance_step(x, self._a, self.body_sensors_port.Eval(context), left_stance, early, self._p))
 
     def _CalcTarget(self, context, output):
         x = context.get_discrete_state(self._state_index).get_value()
@@ -293,6 +304,10 @@ class Vestibular(LeafSystem):
     Kinematics on a private plant context; formulas of :mod:`walker.sensors`.
 
     Outputs (model axes, m, m/s, rad, rad/s; direct feedthrough from ``state``):
+
+    * ``raw_sensors`` (23): ``[body_sensors_raw, world_sensors_raw]``, the one port the
+      walking diagram reads (C++ selections split it, :func:`add_vestibular`); the three
+      below are its parts, for analysis:
 
     * ``body_sensors_raw`` (11): ``[d_L(3), d_R(3), v_h(3), TrunkRot_sag, TrunkRot_lat]``
       -- heading-frame trunk-COM-minus-ankle vectors, heading-frame trunk-COM velocity,
@@ -324,6 +339,9 @@ class Vestibular(LeafSystem):
         )
         self._cache = cache
         from_cache = {cache.ticket()}
+        self.raw_sensors_port = self.DeclareVectorOutputPort(
+            "raw_sensors", N_BODY_RAW + N_WORLD, lambda c, o: o.SetFromVector(self._raw(c)), prerequisites_of_calc=from_cache
+        )
         self.body_sensors_raw_port = self.DeclareVectorOutputPort(
             "body_sensors_raw", N_BODY_RAW, lambda c, o: o.SetFromVector(self._raw(c)[:N_BODY_RAW]),
             prerequisites_of_calc=from_cache,
@@ -390,11 +408,11 @@ def add_vestibular(
 ) -> VestibularSubsystems:
     """Add :class:`Vestibular` with its filters, fed by ``body.plant``'s state (MODEL_SPEC §2.10).
 
-    Signal flow (C++ filters of :mod:`walker.filters`, period ``period``)::
+    Signal flow (C++ selections and filters of :mod:`walker.filters`, period ``period``)::
 
-        plant.state ─► Vestibular ─ body_sensors_raw (11) ──────────────────┐
-                                  ─ trunk_pitch_roll_raw (2) ─► DER_0.015 ─┴► Mux ─► LPF_0.01 (13) ─► body_sensors
-                                  ─ world_sensors_raw (12) ───────────────────────► LPF_0.01 (12) ─► world_sensors
+        plant.state ─► Vestibular.raw_sensors (23) ─┬─ [0:11] body raw ──────────────────┐
+                                                    ├─ [9:11] pitch, roll ─► DER_0.015 ─┴► Mux ─► LPF_0.01 (13) ─► body_sensors
+                                                    └─ [11:23] world raw ─────────────────────► LPF_0.01 (12) ─► world_sensors
 
     i.e. TrunkRotVel = LPF_0.01(DER_0.015(raw angle)), the angles LPF_0.01(raw angle)
     (§8 item 20). LPF initial states: ``init_sensor_body`` (rates 0) and
@@ -426,11 +444,20 @@ def add_vestibular(
     lpf_world.set_name(f"{name}_world_sensors_lpf_0.01s")
     builder.AddSystem(lpf_world)
     builder.Connect(body.plant.get_state_output_port(), vest.state_port)
-    builder.Connect(vest.trunk_pitch_roll_raw_port, der.get_input_port())
-    builder.Connect(vest.body_sensors_raw_port, mux.get_input_port(0))
+
+    def select(first, size, what):
+        M = np.zeros((size, N_BODY_RAW + N_WORLD))
+        M[np.arange(size), first + np.arange(size)] = 1.0
+        gain = builder.AddSystem(MatrixGain(M))
+        gain.set_name(f"{name}_{what}")
+        builder.Connect(vest.raw_sensors_port, gain.get_input_port())
+        return gain.get_output_port()
+
+    builder.Connect(select(TRUNK_ROT_SAG, 2, "trunk_pitch_roll_raw"), der.get_input_port())
+    builder.Connect(select(0, N_BODY_RAW, "body_sensors_raw"), mux.get_input_port(0))
     builder.Connect(der.get_output_port(), mux.get_input_port(1))
     builder.Connect(mux.get_output_port(), lpf_body.get_input_port())
-    builder.Connect(vest.world_sensors_raw_port, lpf_world.get_input_port())
+    builder.Connect(select(N_BODY_RAW, N_WORLD, "world_sensors_raw"), lpf_world.get_input_port())
     return VestibularSubsystems(vest, der, mux, lpf_body, lpf_world)
 
 
@@ -483,7 +510,9 @@ class ContactSensor(LeafSystem):
 
     def flags(self, x) -> np.ndarray:
         """[left, right] contact flags for plant state ``x``."""
-        return (self.sphere_heights(x) < self.radius).any(axis=1).astype(float)
+        if self._chain is None:
+            return (self.sphere_heights(x) < self.radius).any(axis=1).astype(float)
+        return foot_contact_flags(np.asarray(x, float), *self._chain, self._points, self._ground, self.radius)
 
     def _CalcContact(self, context, output):
         output.SetFromVector(self.flags(self.state_port.Eval(context)))

@@ -125,3 +125,14 @@ def commanded_acceleration(state, mask, duration, limit):
         for i in range(n):
             out[i] = min(max(state[i], -limit), limit) * mask[i]
     return out
+
+
+@njit(cache=True)
+def planner_step(state, joint_state, qdd, target, phase_id, duration, h, freeze_below, mask, limit):
+    """:func:`planner_update` and :func:`commanded_acceleration` in one call, on the blocks'
+    packed vectors (``joint_state`` = [q, q̇], ``target`` = [angles, velocities,
+    accelerations]). Returns ``(next state, desired acceleration)``."""
+    n = N_J
+    s = planner_update(state, joint_state[:n], joint_state[n:], qdd, target[:n], target[n:2 * n], target[2 * n:],
+                       phase_id, duration, h, freeze_below)
+    return s, commanded_acceleration(s, mask, duration, limit)

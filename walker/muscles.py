@@ -564,6 +564,17 @@ class MusculoskeletalGeometry(LeafSystem):
         output.SetFromVector(moment_arm_matrix(x[:N_JOINTS]).ravel())
 
 
+@numba.njit(cache=True)
+def _muscle_state_step(x, S, l_mtu, v_mtu, dt, n_sub):
+    """:func:`muscle_step` on the bank's state vector ``[A, l_ce]`` (one compiled call per period)."""
+    n = S.shape[0]
+    A_next, l_next = muscle_step(x[:n], x[n:], S, l_mtu, v_mtu, dt, n_sub)
+    out = np.empty(2 * n)
+    out[:n] = A_next
+    out[n:] = l_next
+    return out
+
+
 class MuscleBank(LeafSystem):
     r"""The 22 Hill-type MTUs (Geyer & Herr 2010), MODEL_SPEC §3.3, as one discrete block.
 
@@ -678,18 +689,15 @@ class MuscleBank(LeafSystem):
         context.SetDiscreteState(self._state_index, self._initial_state(l_mtu0, A0))
 
     def _DoUpdate(self, context, discrete_state):
-        x = context.get_discrete_state(self._state_index).value()
-        A_next, l_next = muscle_step(
-            x[:N_MUSCLES],
-            x[N_MUSCLES:],
-            self._stimulation.Eval(context),
-            self._mtu_length.Eval(context),
-            self._mtu_velocity.Eval(context),
-            self._period,
-            self._substeps,
-        )
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(
-            np.concatenate([A_next, l_next])
+            _muscle_state_step(
+                context.get_discrete_state(self._state_index).get_value(),
+                self._stimulation.Eval(context),
+                self._mtu_length.Eval(context),
+                self._mtu_velocity.Eval(context),
+                self._period,
+                self._substeps,
+            )
         )
 
     def _CalcMuscleOutputs(self, context, value):
@@ -749,5 +757,18 @@ class MuscleTorques(LeafSystem):
         )
 
     def _CalcJointTorque(self, context, output):
-        R = self._moment_arms.Eval(context).reshape(N_JOINTS, N_MUSCLES)
-        output.SetFromVector(R @ self._force.Eval(context))
+        output.SetFromVector(_torque_of(self._moment_arms.Eval(context), self._force.Eval(context)))
+
+
+@numba.njit(cache=True)
+def _torque_of(R_flat, F):
+    """τ = R F with R given row-major (8 × 22) as the ``moment_arms`` port carries it."""
+    nm = F.shape[0]
+    nj = R_flat.shape[0] // nm
+    tau = np.zeros(nj)
+    for i in range(nj):
+        s = 0.0
+        for k in range(nm):
+            s += R_flat[i * nm + k] * F[k]
+        tau[i] = s
+    return tau

@@ -167,6 +167,21 @@ def _quaternion_rotation(w, x, y, z):
 
 
 @njit(cache=True)
+def _mat3(A, B, out):
+    """out = A B for 3×3 (explicit loops: numba's ``@`` calls BLAS, slow at this size)."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+
+
+@njit(cache=True)
+def _affine3(p, R, v, out):
+    """out = p + R v for 3-vectors."""
+    for i in range(3):
+        out[i] = p[i] + R[i, 0] * v[0] + R[i, 1] * v[1] + R[i, 2] * v[2]
+
+
+@njit(cache=True)
 def chain_kinematics(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB):
     """World poses of the trunk and of the 8 leg bodies from a floating walker's plant state.
 
@@ -187,25 +202,34 @@ def chain_kinematics(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB):
     p = np.empty((9, 3))
     R[0] = _quaternion_rotation(x[iq], x[iq + 1], x[iq + 2], x[iq + 3])
     p[0, 0], p[0, 1], p[0, 2] = x[iq + 4], x[iq + 5], x[iq + 6]
+    R_WF = np.empty((3, 3))
+    R_WM = np.empty((3, 3))
+    p_WF = np.empty(3)
     for leg in range(2):
-        Rp = R[0]
-        pp = p[0]
+        parent = 0
         for j in range(4):
             k = 4 * leg + j
-            R_WF = Rp @ R_PF[k]
-            p_WF = pp + Rp @ p_PF[k]
-            R_WM = R_WF @ _axis_rotation(axes[k], x[q_index[k]])
             b = 1 + k
-            R[b] = R_WM @ R_MB[k]
-            p[b] = p_WF + R_WM @ p_MB[k]
-            Rp = R[b]
-            pp = p[b]
+            _mat3(R[parent], R_PF[k], R_WF)
+            _affine3(p[parent], R[parent], p_PF[k], p_WF)
+            _mat3(R_WF, _axis_rotation(axes[k], x[q_index[k]]), R_WM)
+            _mat3(R_WM, R_MB[k], R[b])
+            _affine3(p_WF, R_WM, p_MB[k], p[b])
+            parent = b
     w_T = np.empty(3)
     v_T = np.empty(3)
     for i in range(3):
         w_T[i] = x[iv + i]
         v_T[i] = x[iv + 3 + i]
     return R, p, v_T, w_T
+
+
+@njit(cache=True)
+def _vec3(R, v):
+    out = np.empty(3)
+    for i in range(3):
+        out[i] = R[i, 0] * v[0] + R[i, 1] * v[1] + R[i, 2] * v[2]
+    return out
 
 
 #: rows of :func:`chain_kinematics` for [left, right] thigh (hip centre) and foot (ankle centre)
@@ -216,7 +240,10 @@ THIGH_ROWS, FOOT_ROWS = (2, 6), (4, 8)
 def vestibular_kernel(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB, R_MW):
     """:func:`raw_sensors` of plant state ``x`` (compiled kinematics, model axes ``R_MW``)."""
     R, p, v, w = chain_kinematics(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB)
-    return raw_sensors(R_MW @ p[0], R_MW @ v, R_MW @ w, R_MW @ R[0], R_MW @ p[2], R_MW @ p[6], R_MW @ p[4], R_MW @ p[8])
+    R_MT = np.empty((3, 3))
+    _mat3(R_MW, R[0], R_MT)
+    return raw_sensors(_vec3(R_MW, p[0]), _vec3(R_MW, v), _vec3(R_MW, w), R_MT, _vec3(R_MW, p[2]), _vec3(R_MW, p[6]),
+                       _vec3(R_MW, p[4]), _vec3(R_MW, p[8]))
 
 
 @njit(cache=True)
@@ -224,3 +251,15 @@ def foot_sphere_heights(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB, points
     """:func:`sphere_heights_kernel` of plant state ``x`` (compiled kinematics)."""
     R, p, _, _ = chain_kinematics(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB)
     return sphere_heights_kernel(R[4], p[4], R[8], p[8], points, ground)
+
+
+@njit(cache=True)
+def foot_contact_flags(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB, points, ground, radius):
+    """[left, right] ∈ {0, 1}: any sphere centre of the foot lower than ``radius`` (§2.7)."""
+    h = foot_sphere_heights(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB, points, ground)
+    out = np.zeros(2)
+    for i in range(2):
+        for k in range(h.shape[1]):
+            if h[i, k] < radius:
+                out[i] = 1.0
+    return out

@@ -299,6 +299,14 @@ def _sensory_row(F, l_ce, body, first, inv_lopt, lat_sign):
 
 
 @njit(cache=True)
+def _push_sensors(x, F, l_ce, body, first, inv_lopt, lat_sign, empty):
+    """Next ring-buffer state: ``x`` with this period's row appended (zeros if ``empty``)."""
+    out = x.copy()
+    _push_row(out, np.zeros(2 * 11 + 4) if empty else _sensory_row(F, l_ce, body, first, inv_lopt, lat_sign))
+    return out
+
+
+@njit(cache=True)
 def _delayed_signals(x, backs):
     """The nine delayed signals (§4.1) from the ring buffer ``x``; ``backs`` = look-back rows
     of the [short, mid, long, trunk] classes. Returns ``(F_short, F_mid, F_long, l_mid,
@@ -389,17 +397,12 @@ class DelayedStanceReflexes(LeafSystem):
         return self._period
 
     def _DoUpdate(self, context, discrete_state):
-        x = context.get_discrete_state(self._xd).get_value().copy()
-        if context.get_time() < 0.5 * self._period:
-            # the update at t = 0 reads what the sources held before t = 0: the delay line
-            # starts empty instead (the Transport Delay's initial output 0, §4.1)
-            _push_row(x, np.zeros(ROW_SIZE))
-            discrete_state.get_mutable_vector(self._xd).SetFromVector(x)
-            return
-        row = _sensory_row(self.muscle_force_port.Eval(context), self.fiber_length_port.Eval(context),
-                           self.body_sensors_port.Eval(context), self._first, self._inv_lopt, self._lat_sign)
-        _push_row(x, row)
-        discrete_state.get_mutable_vector(self._xd).SetFromVector(x)
+        # the update at t = 0 reads what the sources held before t = 0: the delay line
+        # starts empty instead (the Transport Delay's initial output 0, §4.1)
+        discrete_state.get_mutable_vector(self._xd).SetFromVector(_push_sensors(
+            context.get_discrete_state(self._xd).get_value(), self.muscle_force_port.Eval(context),
+            self.fiber_length_port.Eval(context), self.body_sensors_port.Eval(context), self._first, self._inv_lopt,
+            self._lat_sign, context.get_time() < 0.5 * self._period))
 
     def _CalcStimulation(self, context, output):
         x = context.get_discrete_state(self._xd).get_value()
@@ -477,7 +480,7 @@ class LegSelector(LeafSystem):
 
     def _CalcStimulation(self, context, output):
         n = N_MUSCLES_LEG
-        s = self.swing_stimulation_port.Eval(context).copy()
+        s = self.swing_stimulation_port.Eval(context)  # a fresh array: safe to overwrite
         if self.left_stance_port.Eval(context)[0] > 0.5:
             s[:n] = self.stance_stimulation_left_port.Eval(context)
         else:

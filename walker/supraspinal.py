@@ -23,6 +23,7 @@ from pydrake.multibody.tree import MultibodyForces
 from pydrake.systems.framework import LeafSystem
 
 from . import minjerk
+from .sensors import _mat3, _vec3
 from .params import N_JOINTS, N_JOINTS_LEG, N_MUSCLES, N_MUSCLES_LEG, muscle_constants, raw
 
 _PLANNER = raw()["control"]["planner"]
@@ -68,20 +69,14 @@ class MinimumJerkPlanner(LeafSystem):
         self.desired_acceleration_port = self.DeclareStateOutputPort("desired_acceleration", self._out_index)
 
     def _DoUpdate(self, context, discrete_state):
-        x = self.joint_state_port.Eval(context)
-        qdd = self.joint_acceleration_port.Eval(context)
-        tgt = self.target_port.Eval(context)
-        phase_id, duration = self.phase_port.Eval(context)
-        mask = self.swing_mask_port.Eval(context)
-        s = context.get_discrete_state(self._plan_index).get_value()
-        n = N_JOINTS
-        s_next = minjerk.planner_update(
-            s, x[:n], x[n:], qdd, tgt[:n], tgt[n : 2 * n], tgt[2 * n :],
-            float(phase_id), float(duration), self.period, FREEZE_BELOW,
+        phase = self.phase_port.Eval(context)
+        s_next, acc = minjerk.planner_step(
+            context.get_discrete_state(self._plan_index).get_value(), self.joint_state_port.Eval(context),
+            self.joint_acceleration_port.Eval(context), self.target_port.Eval(context), phase[0], phase[1],
+            self.period, FREEZE_BELOW, self.swing_mask_port.Eval(context), ACCEL_LIMIT,
         )
         discrete_state.get_mutable_vector(self._plan_index).SetFromVector(s_next)
-        discrete_state.get_mutable_vector(self._out_index).SetFromVector(
-            minjerk.commanded_acceleration(s_next, mask, float(duration), ACCEL_LIMIT))
+        discrete_state.get_mutable_vector(self._out_index).SetFromVector(acc)
 
 
 @njit(cache=True)
@@ -98,7 +93,8 @@ def _base_state_into(x, base12, R_WM, iq, iv):
         [ca * sc + sa * sb * cc, ca * cc - sa * sb * sc, -sa * cb],
         [sa * sc - ca * sb * cc, sa * cc + ca * sb * sc, ca * cb],
     ])
-    R = R_WM @ R_MB
+    R = np.empty((3, 3))
+    _mat3(R_WM, R_MB, R)
     tr = R[0, 0] + R[1, 1] + R[2, 2]
     if tr > 0:
         s = np.sqrt(tr + 1.0) * 2
@@ -113,13 +109,31 @@ def _base_state_into(x, base12, R_WM, iq, iv):
         s = np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1]) * 2
         w, qx, qy, qz = (R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s
     x[iq], x[iq + 1], x[iq + 2], x[iq + 3] = w, qx, qy, qz
-    p = R_WM @ base12[0:3]
-    v = R_WM @ base12[3:6]
-    om = R_WM @ base12[6:9]
+    p = _vec3(R_WM, base12[0:3])
+    v = _vec3(R_WM, base12[3:6])
+    om = _vec3(R_WM, base12[6:9])
     for i in range(3):
         x[iq + 4 + i] = p[i]
         x[iv + i] = om[i]
         x[iv + 3 + i] = v[i]
+
+
+@njit(cache=True)
+def _scatter_joints(x, vdot, joint_state, qdd8, qi, xvi, vi):
+    """x[qi] = q, x[xvi] = q̇, vdot[vi] = q̈ (in place)."""
+    n = qi.shape[0]
+    for k in range(n):
+        x[qi[k]] = joint_state[k]
+        x[xvi[k]] = joint_state[n + k]
+        vdot[vi[k]] = qdd8[k]
+
+
+@njit(cache=True)
+def _gather(v, idx):
+    out = np.empty(idx.shape[0])
+    for k in range(idx.shape[0]):
+        out[k] = v[idx[k]]
+    return out
 
 
 class InverseDynamics(LeafSystem):
@@ -129,8 +143,9 @@ class InverseDynamics(LeafSystem):
 
     evaluated on ``controller_plant``, a separate floating-base plant parsed from the
     same SDF, with the trunk (base) acceleration set to zero and no external forces
-    (the internal model knows nothing of ground contact). Gravity enters through
-    ``CalcForceElementsContribution`` (``CalcInverseDynamics`` alone omits it).
+    (the internal model knows nothing of ground contact). Gravity enters as an upward
+    trunk acceleration of g, the equivalent of the uniform field (tested against
+    ``CalcForceElementsContribution`` + ``CalcInverseDynamics``).
 
     Inputs: ``joint_state`` (16: the *delayed* estimate q̂, q̂̇ — LPF 0.01 s as built),
     ``base_state`` (12, model axes: trunk COM position, linear velocity, angular
@@ -147,17 +162,22 @@ class InverseDynamics(LeafSystem):
         super().__init__()
         self._plant = controller_plant
         self._ctx = controller_plant.CreateDefaultContext()
-        self._qi = np.asarray(q_joint_index, int)
-        self._vi = np.asarray(v_joint_index, int)
+        self._qi = np.asarray(q_joint_index, np.int64)
+        self._vi = np.asarray(v_joint_index, np.int64)
         self._trunk = trunk_body
         self._R_WM = R_WM
-        self._forces = MultibodyForces(controller_plant)
+        self._forces = MultibodyForces(controller_plant)  # stays zero
         self._vdot = np.zeros(controller_plant.num_velocities())
+        self._iv = trunk_body.floating_velocities_start_in_v()
+        # Gravity as an upward base acceleration: in a uniform field, M(v̇ + v̇_g) + C with the
+        # trunk's translational acceleration v̇_g = −g (all joints and the trunk's rotation
+        # unaccelerated) equals M v̇ + C − τ_g, the inverse dynamics with gravity, so no force
+        # elements need evaluating (the controller plant has none besides gravity).
+        self._vdot[self._iv + 3 : self._iv + 6] = -np.asarray(controller_plant.gravity_field().gravity_vector())
         self._nq = controller_plant.num_positions()
         self._base_key = None
-        self._R_WM_np = R_WM.matrix()
+        self._R_WM_np = np.ascontiguousarray(R_WM.matrix())
         self._iq = trunk_body.floating_positions_start()
-        self._iv = trunk_body.floating_velocities_start_in_v()
         self._x = controller_plant.GetPositionsAndVelocities(self._ctx).copy()
         self.joint_state_port = self.DeclareVectorInputPort("joint_state", 2 * N_JOINTS)
         self.base_state_port = self.DeclareVectorInputPort("base_state", 12)
@@ -174,22 +194,18 @@ class InverseDynamics(LeafSystem):
 
     def torque(self, q8, qd8, base12, qdd8) -> np.ndarray:
         """Plain-function form of the block (same computation as the output port)."""
+        return self._torque(np.concatenate([q8, qd8]), np.asarray(base12, float), np.asarray(qdd8, float))
+
+    def _torque(self, joint_state, base12, qdd8) -> np.ndarray:
         plant, ctx = self._plant, self._ctx
-        self._set_base(np.asarray(base12, float))
-        x = self._x
-        x[self._qi] = q8
-        x[self._nq + self._vi] = qd8
-        plant.SetPositionsAndVelocities(ctx, x)
-        self._vdot[self._vi] = qdd8
-        plant.CalcForceElementsContribution(ctx, self._forces)
-        tau = plant.CalcInverseDynamics(ctx, self._vdot, self._forces)
-        return tau[self._vi]
+        self._set_base(base12)
+        _scatter_joints(self._x, self._vdot, joint_state, qdd8, self._qi, self._nq + self._vi, self._vi)
+        plant.SetPositionsAndVelocities(ctx, self._x)
+        return _gather(plant.CalcInverseDynamics(ctx, self._vdot, self._forces), self._vi)
 
     def _CalcTorque(self, context, output):
-        x = self.joint_state_port.Eval(context)
-        output.SetFromVector(
-            self.torque(x[:N_JOINTS], x[N_JOINTS:], self.base_state_port.Eval(context), self.desired_acceleration_port.Eval(context))
-        )
+        output.SetFromVector(self._torque(self.joint_state_port.Eval(context), self.base_state_port.Eval(context),
+                                          self.desired_acceleration_port.Eval(context)))
 
 
 @njit(cache=True)
