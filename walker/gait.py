@@ -36,6 +36,8 @@ _ANKLE = _CONTROL["planner"]["ankle_target"]
 # --------------------------------------------------------------------------------------
 #: FSM states (§6.1): 0 early right swing, 1 late right swing, 2 early left swing, 3 late left swing
 STATE_NAMES = ("early_right_swing", "late_right_swing", "early_left_swing", "late_left_swing")
+#: StepDur of the original [s]: early swing lasts 0.6·StepDur, the late-swing plan 0.4·StepDur
+STEP_DURATION = float(_FSM["StepDur_s"])
 #: time after which early swing turns into late swing [s] (StepDur·0.6)
 EARLY_SWING_DURATION = float(_FSM["early_to_late_after_s"])
 #: planner phase durations T_tot [s] (§6.4): early StepDur·0.6, late StepDur·0.4
@@ -70,6 +72,11 @@ class GaitStateMachine(LeafSystem):
     counts the transitions, so it changes at every EarlyLate edge. Each output below is a
     further state group (:meth:`outputs_of`), written at every transition.
 
+    ``step_duration`` [s] is the original's StepDur (0.5 s as built, the times above): early
+    swing lasts 0.6·StepDur and the planner's phase durations are 0.6·StepDur (early) and
+    0.4·StepDur (late). The paper calls the 0.3 s "chosen in an ad-hoc way"; a walking
+    parameter set may re-tune it (``WalkScenario.step_duration_s``).
+
     Input ``contact`` (2): [left, right] foot contact flags (:class:`ContactSensor`).
 
     Outputs (functions of the state only -- no direct feedthrough):
@@ -82,9 +89,16 @@ class GaitStateMachine(LeafSystem):
     * ``state`` (1): the FSM state 0..3.
     """
 
-    def __init__(self, period: float = 5e-4):
+    def __init__(self, period: float = 5e-4, step_duration: float = STEP_DURATION):
         super().__init__()
         self.period = float(period)
+        if not 0.2 <= step_duration <= 1.0:
+            raise ValueError(f"step_duration = {step_duration} s is out of range: allowed [0.2, 1.0]")
+        self.step_duration = float(step_duration)
+        # as built StepDur = 0.5 s: 0.3 s early swing (and plan), 0.2 s late-swing plan
+        scale = self.step_duration / STEP_DURATION
+        self.early_swing_duration = EARLY_SWING_DURATION * scale
+        self.phase_durations = (PHASE_DURATION_EARLY * scale, PHASE_DURATION_LATE * scale)
         self.contact_port = self.DeclareVectorInputPort("contact", 2)
         self._state_index = self.DeclareDiscreteState(np.zeros(3))
         # every output is a function of the FSM state alone, so each is kept as its own
@@ -97,14 +111,13 @@ class GaitStateMachine(LeafSystem):
         self.swing_mask_port = self.DeclareStateOutputPort("swing_mask", self._out_index["swing_mask"])
         self.state_port = self.DeclareStateOutputPort("state", self._out_index["state"])
 
-    @staticmethod
-    def outputs_of(fsm_state: int, phase_id: float) -> dict:
+    def outputs_of(self, fsm_state: int, phase_id: float) -> dict:
         """The five outputs (see the class docstring) in FSM state ``fsm_state``."""
         mask = np.zeros(N_JOINTS)
         swing = 1 if fsm_state < 2 else 0  # left stance -> right leg (index 1) swings
         mask[swing * N_JOINTS_LEG : (swing + 1) * N_JOINTS_LEG] = 1.0
         return {
-            "phase": np.array([phase_id, PHASE_DURATION_EARLY if fsm_state % 2 == 0 else PHASE_DURATION_LATE]),
+            "phase": np.array([phase_id, self.phase_durations[0] if fsm_state % 2 == 0 else self.phase_durations[1]]),
             "left_stance": np.array([float(fsm_state < 2)]),
             "early": np.array([float(fsm_state % 2 == 0)]),
             "swing_mask": mask,
@@ -129,10 +142,11 @@ class GaitStateMachine(LeafSystem):
 
     # ---- dynamics ------------------------------------------------------------------------
     @staticmethod
-    def next_state(fsm_state: int, time_in_state: float, contact_left: bool, contact_right: bool, tol: float = 0.0) -> int:
+    def next_state(fsm_state: int, time_in_state: float, contact_left: bool, contact_right: bool, tol: float = 0.0,
+                   early_swing_duration: float = EARLY_SWING_DURATION) -> int:
         """The transition function of §6.1 (pure; see the class table)."""
         if fsm_state % 2 == 0:  # early swing: leave on time only
-            return fsm_state + 1 if time_in_state >= EARLY_SWING_DURATION - tol else fsm_state
+            return fsm_state + 1 if time_in_state >= early_swing_duration - tol else fsm_state
         swing_contact = contact_right if fsm_state == 1 else contact_left
         return (fsm_state + 1) % 4 if swing_contact else fsm_state
 
@@ -141,7 +155,8 @@ class GaitStateMachine(LeafSystem):
         s, t_entry, phase_id = int(round(x[0])), x[1], x[2]
         t = context.get_time()
         contact = self.contact_port.Eval(context)
-        s_next = self.next_state(s, t - t_entry, contact[0] > 0.5, contact[1] > 0.5, tol=0.5 * self.period)
+        s_next = self.next_state(s, t - t_entry, contact[0] > 0.5, contact[1] > 0.5, tol=0.5 * self.period,
+                                 early_swing_duration=self.early_swing_duration)
         if s_next != s:
             discrete_state.get_mutable_vector(self._state_index).SetFromVector([float(s_next), t, phase_id + 1.0])
             for name, v in self.outputs_of(s_next, phase_id + 1.0).items():
