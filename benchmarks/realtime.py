@@ -96,7 +96,7 @@ def walking(sim_time: float, contact_solver: str = "tamsi") -> float:
     from walker.scenario import load_scenario
 
     # the default parameter set of `walker walk`
-    overrides = [f"params.{k}={v}" for k, v in W.load_params_file(W.DEFAULT_PARAM_SET).items()]
+    overrides = [f"{k}={v}" for k, v in W.load_params_file(W.DEFAULT_PARAM_SET).items()]
     scn = load_scenario(W.WalkScenario, None, overrides)
     wd = build_walker(contact_solver=contact_solver, params=W.params_vector(scn.params))
     sim = Simulator(wd.diagram)

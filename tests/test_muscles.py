@@ -402,10 +402,13 @@ def test_geometry_block():
     R = geo.GetOutputPort("moment_arms").Eval(ctx)
     assert R.shape == (176,)
     np.testing.assert_array_equal(R.reshape(8, 22), m.moment_arm_matrix(q))
+    np.testing.assert_array_equal(geo.GetOutputPort("geometry").Eval(ctx), np.concatenate([
+        m.mtu_lengths(q), m.mtu_velocities(q, qd), m.moment_arm_matrix(q).ravel()]))
     assert feedthrough_table(geo) == {
         ("joint_state", "mtu_length"): True,
         ("joint_state", "mtu_velocity"): True,
         ("joint_state", "moment_arms"): True,
+        ("joint_state", "geometry"): True,
     }
     assert geo.get_input_port(0).size() == 16
 
@@ -435,11 +438,11 @@ def test_muscle_bank_block_outputs_and_update():
         "force": F, "fiber_length": l_ce, "fiber_velocity": v_ce,
         "force_length": f_l, "force_velocity": f_v, "activation": A,
     }  # fmt: skip
-    assert [bank.get_output_port(i).get_name() for i in range(bank.num_output_ports())] == list(
-        expected
-    )
+    assert [bank.get_output_port(i).get_name() for i in range(bank.num_output_ports())] == list(expected) + ["signals"]
     for name, value in expected.items():
         np.testing.assert_array_equal(bank.GetOutputPort(name).Eval(ctx), value, err_msg=name)
+    np.testing.assert_array_equal(bank.GetOutputPort("signals").Eval(ctx),
+                                  np.concatenate([expected[k] for k in m.SIGNALS]))
     assert np.all(F > 0)  # the stretched tendons carry load
 
     xd = bank.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().value()
@@ -451,6 +454,7 @@ def test_muscle_bank_block_outputs_and_update():
     np.testing.assert_array_equal(
         bank.GetOutputPort("force").Eval(ctx), m.muscle_outputs(A, l_ce, l_mtu + 0.002)[0]
     )
+    np.testing.assert_array_equal(bank.GetOutputPort("signals").Eval(ctx)[:22], m.muscle_outputs(A, l_ce, l_mtu + 0.002)[0])
 
 
 def test_muscle_bank_period_substeps_and_initial_state():
@@ -489,11 +493,11 @@ def test_muscle_bank_period_substeps_and_initial_state():
 def test_muscle_bank_feedthrough():
     """Outputs depend on the state and mtu_length only; l_ce and A on the state only."""
     bank = m.MuscleBank()
-    on_length = {"force", "fiber_velocity", "force_length", "force_velocity"}
+    on_length = {"force", "fiber_velocity", "force_length", "force_velocity", "signals"}
     expected = {}
     for u in ("stimulation", "mtu_length", "mtu_velocity"):
         for y in ("force", "fiber_length", "fiber_velocity", "force_length", "force_velocity",
-                  "activation"):  # fmt: skip
+                  "activation", "signals"):  # fmt: skip
             expected[(u, y)] = u == "mtu_length" and y in on_length
     assert feedthrough_table(bank) == expected
 

@@ -99,6 +99,31 @@ def test_walking_objective_cost_of_a_simulate_walk_result():
 
 
 # ------------------------------------------------------------------ parameter space
+def test_gait_term_and_several_starts(monkeypatch):
+    """gait: z-scores of cadence and stance fraction against the human means and SDs
+    (114.7 ± 5.6 steps/min, 0.603 ± 0.011); several starts: mean cost, fell if any fell."""
+    from walker.experiments import walking as W
+    from walker.objectives import GAIT_MISSING_Z, EvalResult, combine_starts
+
+    v = np.zeros((7, 3))
+    steady = {"fell": False, "fall_time_s": None, "distance_m": 24.0, "markers_at_left_heel_strikes": _walk(10, v),
+              "duration_s": 20.0}
+    measured = {"cadence_steps_per_min": 126.0, "stance_fraction": 0.58}
+    monkeypatch.setattr(W, "analyse_gait", lambda res, after: dict(measured))
+    obj = WalkingObjective(WalkingCost(gait_weight=0.5))
+    r = obj.cost_of(steady)
+    z = ((126.0 - 114.7) / 5.6, (0.58 - 0.603) / 0.011)
+    assert r.info["gait_z"] == pytest.approx(list(z))
+    assert r.cost == pytest.approx(C0 + 0.5 * (z[0] ** 2 + z[1] ** 2))
+    measured["stance_fraction"] = None  # too few steps to measure
+    assert obj.cost_of(steady).cost == pytest.approx(C0 + 0.5 * (z[0] ** 2 + GAIT_MISSING_Z ** 2))
+    walked, fell = EvalResult(C0 + 1.0, info={"d_steady_m": 1.0}), EvalResult(2 * C0 - 4.0, fell=True, fall_time=3.5)
+    both = combine_starts([1.2, 1.4], [walked, fell])
+    assert both.cost == pytest.approx((C0 + 1.0 + 2 * C0 - 4.0) / 2) and both.fell and both.fall_time == 3.5
+    assert [s["initial_speed_m_s"] for s in both.info["starts"]] == [1.2, 1.4]
+    assert not combine_starts([1.3], [walked]).fell
+
+
 def test_parameter_space_names_groups_bounds_and_errors():
     obj = QuadraticObjective()
     base = QuadraticScenario()

@@ -26,10 +26,11 @@ def test_scenario_rejects_bad_periods_and_unknown_parameters(tmp_path):
     f.write_text("G_GLUE: 0.1\n")
     with pytest.raises(ScenarioError, match="unknown parameter"):
         W.load_params_file(f)
-    f.write_text("params: {theta0: -0.13}\nduration_s: 3\n")
-    assert W.load_params_file(f) == {"theta0": -0.13}
+    f.write_text("params: {theta0: -0.13}\nduration_s: 3\nstep_duration_s: 0.55\n")
+    assert W.load_params_file(f) == {"params.theta0": -0.13, "step_duration_s": 0.55}
+    f.write_text("theta0: -0.13\nstep_duration_s: 0.55\n")
+    assert W.load_params_file(f) == {"params.theta0": -0.13, "step_duration_s": 0.55}
     assert W.load_params_file("authors") == {}
-    assert W.load_params_file("drake") == {"theta0": -0.14}
 
 
 def test_heel_strikes_and_clinical_angles_on_scripted_signals():
@@ -56,7 +57,7 @@ def test_human_reference_matches_the_published_landmarks():
 @pytest.fixture(scope="module")
 def short_walk():
     """10 s with the shipped Drake parameter set: past the 6.7 s at which the authors' set falls."""
-    overrides = [(f"params.{k}", v) for k, v in W.load_params_file("drake").items()]
+    overrides = list(W.load_params_file(W.DEFAULT_PARAM_SET).items())
     scn = load_scenario(W.WalkScenario, None, ["duration_s=10"] + overrides)
     return W.simulate_walk(scn)
 

@@ -332,10 +332,10 @@ def test_leg_selector_routing_and_feedthrough():
 # --------------------------------------------------------------------------------------
 # gait state machine, §6.1
 # --------------------------------------------------------------------------------------
-def _run_fsm(contact_fn, t_end, h=H):
+def _run_fsm(contact_fn, t_end, h=H, **kwargs):
     """Step the FSM by hand (as the simulator would) and return the state sampled
     before each update, the transition times and the sampled outputs."""
-    fsm = GaitStateMachine(h)
+    fsm = GaitStateMachine(h, **kwargs)
     ctx = fsm.CreateDefaultContext()
     rows, transitions = [], []
     for k in range(int(round(t_end / h)) + 1):
@@ -390,6 +390,18 @@ def test_fsm_transitions_from_scripted_contacts():
     # the phase id changes at every EarlyLate edge and only there
     ids = np.array([out["phase"][0] for _, out in rows])
     assert np.count_nonzero(np.diff(ids)) == len(tr) and np.all(np.diff(ids) >= 0)
+
+
+def test_fsm_step_duration_scales_early_swing_and_the_plan_phases():
+    """StepDur 0.6 s instead of 0.5 s: early swing 0.36 s, planner phases 0.36 / 0.24 s."""
+    _, rows, tr = _run_fsm(lambda t: [1.0, float(t >= 0.5)], 0.6, step_duration=0.6)
+    np.testing.assert_allclose(tr[0][0], 0.36, atol=1e-12)
+    assert tr[0][1:] == (0, 1) and tr[1][1:] == (1, 2)
+    np.testing.assert_allclose(tr[1][0], 0.5, atol=1e-12)
+    by_time = dict(rows)
+    assert by_time[0.0]["phase"][1] == pytest.approx(0.36) and by_time[0.4]["phase"][1] == pytest.approx(0.24)
+    with pytest.raises(ValueError, match="step_duration = 0.1 s is out of range"):
+        GaitStateMachine(H, step_duration=0.1)
 
 
 def test_fsm_outputs_are_state_outputs():

@@ -37,7 +37,7 @@ def _walk(args) -> int:
 
     overrides = []
     try:
-        overrides += [(f"params.{k}", float(v)) for k, v in load_params_file(args.params).items()]
+        overrides += [(k, float(v)) for k, v in load_params_file(args.params).items()]
         if args.duration is not None:
             overrides.append(("duration_s", float(args.duration)))
         overrides += list(args.set or [])

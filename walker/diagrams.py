@@ -20,12 +20,12 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOutput, MatrixGain
+from pydrake.systems.primitives import Adder, ConstantVectorSource, Demultiplexer, LogVectorOutput, MatrixGain
 
 from . import body as body_mod
 from .filters import low_pass_filter
-from .muscles import MuscleBank, MuscleTorques, MusculoskeletalGeometry, mtu_lengths
-from .params import N_JOINTS, raw
+from .muscles import SIGNALS, MuscleBank, MuscleTorques, MusculoskeletalGeometry, mtu_lengths
+from .params import N_JOINTS, N_MUSCLES, raw
 from .spinal import StretchReflex
 from .supraspinal import ForceDistribution, InverseDynamics, InverseMuscleModel, MinimumJerkPlanner
 
@@ -80,6 +80,9 @@ class _Core:
     qdd: object
     geometry: object
     muscles: object
+    #: C++ demultiplexed geometry and muscle signals: ``mtu_length``, ``mtu_velocity``,
+    #: ``moment_arms`` and :data:`walker.muscles.SIGNALS` -> output port
+    signals: dict
     torques: object
     planner: object
     estimate: object
@@ -106,13 +109,20 @@ def _add_core(builder, body, period, *, muscle_substeps, force_distribution, sta
 
     geometry = builder.AddNamedSystem("musculoskeletal_geometry", MusculoskeletalGeometry())
     builder.Connect(joints.get_output_port(), geometry.GetInputPort("joint_state"))
+    # one Python output per block, split in C++ (each Python port costs a callback per step)
+    split_geo = builder.AddNamedSystem("geometry_signals", Demultiplexer([N_MUSCLES, N_MUSCLES, N_JOINTS * N_MUSCLES]))
+    builder.Connect(geometry.GetOutputPort("geometry"), split_geo.get_input_port())
+    sig = {name: split_geo.get_output_port(i) for i, name in enumerate(("mtu_length", "mtu_velocity", "moment_arms"))}
     kwargs = {} if muscle_substeps is None else {"substeps": muscle_substeps}
     muscles = builder.AddNamedSystem("muscles", MuscleBank(period=period, **kwargs))
-    builder.Connect(geometry.GetOutputPort("mtu_length"), muscles.GetInputPort("mtu_length"))
-    builder.Connect(geometry.GetOutputPort("mtu_velocity"), muscles.GetInputPort("mtu_velocity"))
+    builder.Connect(sig["mtu_length"], muscles.GetInputPort("mtu_length"))
+    builder.Connect(sig["mtu_velocity"], muscles.GetInputPort("mtu_velocity"))
+    split_mus = builder.AddNamedSystem("muscle_signals", Demultiplexer(len(SIGNALS) * N_MUSCLES, N_MUSCLES))
+    builder.Connect(muscles.GetOutputPort("signals"), split_mus.get_input_port())
+    sig.update({name: split_mus.get_output_port(i) for i, name in enumerate(SIGNALS)})
     torques = builder.AddNamedSystem("muscle_torques", MuscleTorques())
-    builder.Connect(geometry.GetOutputPort("moment_arms"), torques.GetInputPort("moment_arms"))
-    builder.Connect(muscles.GetOutputPort("force"), torques.GetInputPort("force"))
+    builder.Connect(sig["moment_arms"], torques.GetInputPort("moment_arms"))
+    builder.Connect(sig["force"], torques.GetInputPort("force"))
     limits = builder.AddNamedSystem("joint_limits", body_mod.JointLimits())
     builder.Connect(joints.get_output_port(), limits.GetInputPort("joint_state"))
     total = builder.AddNamedSystem("joint_torque", Adder(2, N_JOINTS))
@@ -136,17 +146,17 @@ def _add_core(builder, body, period, *, muscle_substeps, force_distribution, sta
     builder.Connect(planner.GetOutputPort("desired_acceleration"), inv_dyn.GetInputPort("desired_acceleration"))
     dist = builder.AddNamedSystem("force_distribution", ForceDistribution(force_distribution))
     builder.Connect(inv_dyn.GetOutputPort("joint_torque"), dist.GetInputPort("joint_torque"))
-    builder.Connect(geometry.GetOutputPort("moment_arms"), dist.GetInputPort("moment_arms"))
+    builder.Connect(sig["moment_arms"], dist.GetInputPort("moment_arms"))
     inv_mus = builder.AddNamedSystem("inverse_muscle_model", InverseMuscleModel())
     builder.Connect(dist.GetOutputPort("muscle_force"), inv_mus.GetInputPort("muscle_force"))
     for name in ("force_length", "force_velocity", "fiber_length"):
-        builder.Connect(muscles.GetOutputPort(name), inv_mus.GetInputPort(name))
+        builder.Connect(sig[name], inv_mus.GetInputPort(name))
 
     reflex = builder.AddNamedSystem("stretch_reflex", StretchReflex(period=period))
     builder.Connect(inv_mus.GetOutputPort("descending_command"), reflex.GetInputPort("descending_command"))
-    builder.Connect(muscles.GetOutputPort("fiber_length"), reflex.GetInputPort("fiber_length"))
-    builder.Connect(muscles.GetOutputPort("fiber_velocity"), reflex.GetInputPort("fiber_velocity"))
-    return _Core(joints, qdd, geometry, muscles, torques, planner, estimate, inv_dyn, dist, inv_mus, reflex)
+    builder.Connect(sig["fiber_length"], reflex.GetInputPort("fiber_length"))
+    builder.Connect(sig["fiber_velocity"], reflex.GetInputPort("fiber_velocity"))
+    return _Core(joints, qdd, geometry, muscles, sig, torques, planner, estimate, inv_dyn, dist, inv_mus, reflex)
 
 
 def _log(builder, ports: dict, period: float) -> dict:
@@ -188,7 +198,7 @@ def build_fixed_trunk(schedule, *, period: float = 1e-3, trunk_height: float = 1
         "muscle_torque": core.torques.GetOutputPort("joint_torque"),
         "descending_command": core.inv_mus.GetOutputPort("descending_command"),
         "stimulation": core.reflex.GetOutputPort("stimulation"),
-        "muscle_force": core.muscles.GetOutputPort("force"),
+        "muscle_force": core.signals["force"],
         "activation": core.muscles.GetOutputPort("activation"),
     }, period if log_period is None else log_period)
     diagram = builder.Build()
@@ -302,8 +312,8 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_
     stance = {}
     for leg in ("left", "right"):
         stance[leg] = add_stance_reflexes(
-            builder, leg, period, muscle_force=core.muscles.GetOutputPort("force"),
-            fiber_length=core.muscles.GetOutputPort("fiber_length"), body_sensors=vest.body_sensors,
+            builder, leg, period, muscle_force=core.signals["force"],
+            fiber_length=core.signals["fiber_length"], body_sensors=vest.body_sensors,
             swing_stimulation=core.reflex.GetOutputPort("stimulation"), params=params,
         )
     selector = builder.AddNamedSystem("leg_selector", LegSelector())
@@ -320,7 +330,7 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_
         "target": balance.GetOutputPort("target"),
         "desired_acceleration": core.planner.GetOutputPort("desired_acceleration"),
         "stimulation": selector.GetOutputPort("stimulation"),
-        "muscle_force": core.muscles.GetOutputPort("force"),
+        "muscle_force": core.signals["force"],
         "body_sensors": vest.body_sensors,
     }, period if log_period is None else log_period)
     diagram = builder.Build()

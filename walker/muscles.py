@@ -240,6 +240,22 @@ def moment_arm_matrix(q8):
     return R
 
 
+#: size of :func:`geometry_outputs`: l_mtu (22), v_mtu (22), R (8 × 22)
+GEOMETRY_SIZE = 2 * N_MUSCLES + N_JOINTS * N_MUSCLES
+
+
+@numba.njit(cache=True)
+def geometry_outputs(joint_state):
+    """``[mtu_lengths(q), mtu_velocities(q, q̇), moment_arm_matrix(q).ravel()]`` (220) of
+    ``joint_state`` = [q8, q̇8]."""
+    q, qd = joint_state[:N_JOINTS], joint_state[N_JOINTS:]
+    out = np.empty(GEOMETRY_SIZE)
+    out[:N_MUSCLES] = mtu_lengths(q)
+    out[N_MUSCLES:2 * N_MUSCLES] = mtu_velocities(q, qd)
+    out[2 * N_MUSCLES:] = moment_arm_matrix(q).ravel()
+    return out
+
+
 # ---------------------------------------------------------------------------------------
 # Muscle dynamics kernels (MODEL_SPEC §3.3)
 # ---------------------------------------------------------------------------------------
@@ -534,7 +550,9 @@ class MusculoskeletalGeometry(LeafSystem):
         ``mtu_length`` (22): :math:`l_{mtu}` [m], :func:`mtu_lengths`;
         ``mtu_velocity`` (22): :math:`\dot l_{mtu}` [m/s], :func:`mtu_velocities`;
         ``moment_arms`` (176): :math:`R` [m] (8 × 22, row-major, :math:`\tau = R F`),
-        :func:`moment_arm_matrix`.
+        :func:`moment_arm_matrix`;
+        ``geometry`` (220): the three above stacked, ``[l_mtu, v_mtu, R]`` in one compiled call
+        (:func:`geometry_outputs`) -- the port the diagrams read, split by a C++ demultiplexer.
     """
 
     def __init__(self):
@@ -550,6 +568,12 @@ class MusculoskeletalGeometry(LeafSystem):
         self._moment_arms = self.DeclareVectorOutputPort(
             "moment_arms", N_JOINTS * N_MUSCLES, self._CalcMomentArms, prerequisites_of_calc=deps
         )
+        self._geometry = self.DeclareVectorOutputPort(
+            "geometry", GEOMETRY_SIZE, self._CalcGeometry, prerequisites_of_calc=deps
+        )
+
+    def _CalcGeometry(self, context, output):
+        output.SetFromVector(geometry_outputs(self._joint_state.Eval(context)))
 
     def _CalcMtuLength(self, context, output):
         x = self._joint_state.Eval(context)
@@ -562,6 +586,19 @@ class MusculoskeletalGeometry(LeafSystem):
     def _CalcMomentArms(self, context, output):
         x = self._joint_state.Eval(context)
         output.SetFromVector(moment_arm_matrix(x[:N_JOINTS]).ravel())
+
+
+#: the stacked ``signals`` port of :class:`MuscleBank`, 22 each, in this order
+SIGNALS = ("force", "force_length", "force_velocity", "fiber_velocity", "fiber_length")
+
+
+@numba.njit(cache=True)
+def _bank_signals(x, l_mtu):
+    n = l_mtu.shape[0]
+    F, f_l, f_v, v_ce = muscle_outputs(x[:n], x[n:], l_mtu)
+    out = np.empty(5 * n)
+    out[:n], out[n:2 * n], out[2 * n:3 * n], out[3 * n:4 * n], out[4 * n:] = F, f_l, f_v, v_ce, x[n:]
+    return out
 
 
 @numba.njit(cache=True)
@@ -592,10 +629,13 @@ class MuscleBank(LeafSystem):
         ``fiber_velocity`` (22): :math:`v_{ce}` [m/s];
         ``force_length`` (22): :math:`f_l` [-];
         ``force_velocity`` (22): :math:`f_v` [-];
-        ``activation`` (22): :math:`A` [-].
+        ``activation`` (22): :math:`A` [-];
+        ``signals`` (110): ``[force, force_length, force_velocity, fiber_velocity,
+        fiber_length]`` (:data:`SIGNALS`) in one compiled call -- the port the diagrams read,
+        split by a C++ demultiplexer.
 
     The algebraic outputs are computed once per context state in a cache entry shared by
-    all output ports. ``stimulation`` and ``mtu_velocity`` are read only by the update,
+    the single-signal output ports. ``stimulation`` and ``mtu_velocity`` are read only by the update,
     so they have no direct feedthrough.
 
     Args:
@@ -660,6 +700,14 @@ class MuscleBank(LeafSystem):
         self._activation = self.DeclareVectorOutputPort(
             "activation", N_MUSCLES, self._CalcActivation, prerequisites_of_calc=from_state
         )
+        self._signals = self.DeclareVectorOutputPort(
+            "signals", len(SIGNALS) * N_MUSCLES, self._CalcSignals,
+            prerequisites_of_calc={self.xd_ticket(), self.input_port_ticket(self._mtu_length.get_index())},
+        )
+
+    def _CalcSignals(self, context, output):
+        output.SetFromVector(_bank_signals(context.get_discrete_state(self._state_index).get_value(),
+                                           self._mtu_length.Eval(context)))
 
     @property
     def period(self) -> float:

@@ -107,11 +107,19 @@ PARAM_SETS = {"authors": None, "drake": DATA_DIR / "params_drake.yaml", "drake-c
 DEFAULT_PARAM_SET = "drake"
 
 
+#: scenario fields that belong to a controller parameter set besides the 53 of ``params``
+CONTROLLER_FIELDS = ("step_duration_s",)
+
+
 def load_params_file(path) -> dict:
-    """Overrides from ``--params``: a set name (``authors`` = the published 53 values unchanged,
-    ``drake`` = the Drake re-tune of ``walker/data/params_drake.yaml``, ``drake-cmaes`` = its CMA-ES
-    refinement ``walker/data/params_drake_cmaes.yaml``), a full scenario with a
-    ``params`` mapping (e.g. ``best.yaml`` of ``walker tune``), or a flat mapping of names."""
+    """Overrides of a parameter set, as dotted scenario keys (``{"params.theta0": -0.14, ...}``).
+
+    ``path`` is a set name of :data:`PARAM_SETS` (``authors`` = the published 53 values
+    unchanged; the others are files in ``walker/data/``), a full scenario (e.g. ``best.yaml``
+    of ``walker tune``: its ``params`` and :data:`CONTROLLER_FIELDS` are taken), or a mapping
+    with a ``params`` mapping and optional :data:`CONTROLLER_FIELDS`, or a flat mapping of
+    the 53 names.
+    """
     import yaml
 
     if str(path) in PARAM_SETS:
@@ -121,11 +129,16 @@ def load_params_file(path) -> dict:
     data = yaml.safe_load(Path(path).read_text()) or {}
     if not isinstance(data, dict):
         raise ScenarioError(f"{path}: expected a mapping of parameter names")
-    data = data.get("params", data)
-    unknown = sorted(set(data) - set(_PNAMES))
+    params = data.get("params", data if "params" not in data else {})
+    if "params" in data:
+        extra = {k: data[k] for k in CONTROLLER_FIELDS if k in data}
+    else:
+        extra = {k: params.pop(k) for k in CONTROLLER_FIELDS if k in params}
+    unknown = sorted(set(params) - set(_PNAMES))
     if unknown:
-        raise ScenarioError(f"{path}: unknown parameter(s) {', '.join(unknown)}; known: {', '.join(_PNAMES)}")
-    return data
+        raise ScenarioError(f"{path}: unknown parameter(s) {', '.join(unknown)}; known: {', '.join(_PNAMES)} "
+                            f"and {', '.join(CONTROLLER_FIELDS)}")
+    return {**{f"params.{k}": v for k, v in params.items()}, **extra}
 
 
 # ------------------------------------------------------------------------ simulation
