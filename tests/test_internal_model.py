@@ -154,13 +154,16 @@ def test_inverse_dynamics_base_state_matches_drake_pose_setters(inv_dyn):
     np.testing.assert_allclose(inv_dyn._x[fv], x_ref[fv], atol=1e-12)
 
 
-def test_inverse_dynamics_gravity_as_base_acceleration_equals_drakes_force_elements(inv_dyn):
-    """The block adds gravity as an upward trunk acceleration; Drake's own route
-    (CalcForceElementsContribution + CalcInverseDynamics, trunk unaccelerated) must agree for
-    moving, tilted, rotating trunks and arbitrary joint states."""
+@pytest.mark.parametrize("method", ["compiled", "drake"])
+def test_inverse_dynamics_equals_drakes_with_gravity_force_elements(method):
+    """The block's compiled recursive Newton-Euler (default) and its Drake route, both with
+    gravity as an upward trunk acceleration, against Drake's CalcForceElementsContribution +
+    CalcInverseDynamics with the trunk unaccelerated: moving, tilted, rotating trunks and
+    arbitrary joint states."""
     from pydrake.multibody.tree import MultibodyForces
 
-    plant = inv_dyn._plant
+    plant, body = make_controller_plant()
+    inv_dyn = InverseDynamics(plant, body.q_joint_index, body.v_joint_index, body.trunk, R_WM, method=method)
     rng = np.random.default_rng(11)
     for _ in range(5):
         base = np.concatenate([[0.1, 1.3, -0.05], rng.normal(0, 1, 3), rng.normal(0, 1, 3), rng.normal(0, 0.3, 3)])

@@ -271,25 +271,7 @@ class Body:
         from this plant so that the compiled kinematics equal Drake's."""
         if self.fixed_trunk:
             raise RuntimeError("chain_constants: the compiled kinematics are for the floating trunk")
-        nq = self.plant.num_positions()
-        R_PF, p_PF, axes, R_MB, p_MB = (np.zeros((8, 3, 3)), np.zeros((8, 3)), np.zeros((8, 3)),
-                                         np.zeros((8, 3, 3)), np.zeros((8, 3)))
-        for k, jt in enumerate(self.joints):
-            X_PF = jt.frame_on_parent().GetFixedPoseInBodyFrame()
-            X_MB = jt.frame_on_child().GetFixedPoseInBodyFrame().inverse()
-            R_PF[k], p_PF[k] = X_PF.rotation().matrix(), X_PF.translation()
-            R_MB[k], p_MB[k] = X_MB.rotation().matrix(), X_MB.translation()
-            axes[k] = jt.revolute_axis()
-        # each leg must be the serial chain trunk -> hip -> thigh -> shank -> foot
-        for leg in range(2):
-            parent = self.trunk
-            for j in range(4):
-                jt = self.joints[4 * leg + j]
-                if jt.parent_body().index() != parent.index():
-                    raise RuntimeError(f"{jt.name()}: parent {jt.parent_body().name()} breaks the serial leg chain")
-                parent = jt.child_body()
-        return (int(self.trunk.floating_positions_start()), int(nq + self.trunk.floating_velocities_start_in_v()),
-                np.asarray(self.q_joint_index, np.int64), R_PF, p_PF, axes, R_MB, p_MB)
+        return chain_constants(self.plant, self.joints, self.trunk)
 
     def failure_reason(self, plant_context: Context) -> str | None:
         """:func:`failure_reason` evaluated on this plant's state (§2.8)."""
@@ -300,6 +282,29 @@ class Body:
             self.foot_com_positions(plant_context)[1],
             q8,
         )
+
+
+def chain_constants(plant: MultibodyPlant, joints, trunk: RigidBody) -> tuple:
+    """:meth:`Body.chain_constants` for the 8 revolute ``joints`` (Geyer order) of ``plant``."""
+    nq = plant.num_positions()
+    R_PF, p_PF, axes, R_MB, p_MB = (np.zeros((8, 3, 3)), np.zeros((8, 3)), np.zeros((8, 3)),
+                                     np.zeros((8, 3, 3)), np.zeros((8, 3)))
+    for k, jt in enumerate(joints):
+        X_PF = jt.frame_on_parent().GetFixedPoseInBodyFrame()
+        X_MB = jt.frame_on_child().GetFixedPoseInBodyFrame().inverse()
+        R_PF[k], p_PF[k] = X_PF.rotation().matrix(), X_PF.translation()
+        R_MB[k], p_MB[k] = X_MB.rotation().matrix(), X_MB.translation()
+        axes[k] = jt.revolute_axis()
+    # each leg must be the serial chain trunk -> hip -> thigh -> shank -> foot
+    for leg in range(2):
+        parent = trunk
+        for j in range(4):
+            jt = joints[4 * leg + j]
+            if jt.parent_body().index() != parent.index():
+                raise RuntimeError(f"{jt.name()}: parent {jt.parent_body().name()} breaks the serial leg chain")
+            parent = jt.child_body()
+    return (int(trunk.floating_positions_start()), int(nq + trunk.floating_velocities_start_in_v()),
+            np.array([jt.position_start() for jt in joints], np.int64), R_PF, p_PF, axes, R_MB, p_MB)
 
 
 # --------------------------------------------------------------------------------------

@@ -354,8 +354,10 @@ class Vestibular(LeafSystem):
         )
         self._cache = cache
         from_cache = {cache.ticket()}
+        # computed directly, not through the cache: one callback per step instead of two
         self.raw_sensors_port = self.DeclareVectorOutputPort(
-            "raw_sensors", N_BODY_RAW + N_WORLD, lambda c, o: o.SetFromVector(self._raw(c)), prerequisites_of_calc=from_cache
+            "raw_sensors", N_BODY_RAW + N_WORLD, lambda c, o: o.SetFromVector(self.sensors(self.state_port.Eval(c))),
+            prerequisites_of_calc={self.state_port.ticket()},
         )
         self.body_sensors_raw_port = self.DeclareVectorOutputPort(
             "body_sensors_raw", N_BODY_RAW, lambda c, o: o.SetFromVector(self._raw(c)[:N_BODY_RAW]),

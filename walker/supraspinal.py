@@ -23,7 +23,7 @@ from pydrake.multibody.tree import MultibodyForces
 from pydrake.systems.framework import LeafSystem
 
 from . import minjerk
-from .sensors import _mat3, _vec3
+from .sensors import _axis_rotation, _mat3, _quaternion_rotation, _vec3
 from .params import N_JOINTS, N_JOINTS_LEG, N_MUSCLES, N_MUSCLES_LEG, muscle_constants, raw
 
 _PLANNER = raw()["control"]["planner"]
@@ -136,6 +136,109 @@ def _gather(v, idx):
     return out
 
 
+@njit(cache=True)
+def _cr(a, b):
+    """Cross product of 3-tuples (tuples stay in registers: no allocation)."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@njit(cache=True)
+def _add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+@njit(cache=True)
+def _sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+@njit(cache=True)
+def _scale(a, s):
+    return (a[0] * s, a[1] * s, a[2] * s)
+
+
+@njit(cache=True)
+def _mv(R, v):
+    return (R[0, 0] * v[0] + R[0, 1] * v[1] + R[0, 2] * v[2], R[1, 0] * v[0] + R[1, 1] * v[1] + R[1, 2] * v[2],
+            R[2, 0] * v[0] + R[2, 1] * v[1] + R[2, 2] * v[2])
+
+
+@njit(cache=True)
+def _mtv(R, v):
+    """Rᵀ v."""
+    return (R[0, 0] * v[0] + R[1, 0] * v[1] + R[2, 0] * v[2], R[0, 1] * v[0] + R[1, 1] * v[1] + R[2, 1] * v[2],
+            R[0, 2] * v[0] + R[1, 2] * v[1] + R[2, 2] * v[2])
+
+
+@njit(cache=True)
+def leg_inverse_dynamics(x, qdd8, iq, iv, q_index, qd_index, R_PF, p_PF, axes, R_MB, p_MB, mass, com_B, I_com_B, a_trunk):
+    """Joint torques of the 8 leg joints by recursive Newton–Euler (compiled), the trunk's
+    motion prescribed: its pose and velocity from ``x`` and its acceleration ``a_trunk``
+    (translational, world; angular 0). With ``a_trunk = −g`` this is the inverse dynamics
+    in gravity (uniform field ≡ accelerated base). Same conventions as
+    :func:`walker.sensors.chain_kinematics`; per leg body (hip, thigh, shank, foot, order of
+    the joints): ``mass`` (8), ``com_B`` (8, 3) and the rotational inertia about the COM
+    ``I_com_B`` (8, 3, 3), body frame. ``qd_index``: joint-rate slots in ``x``.
+    Equals Drake's ``CalcInverseDynamics`` on the same plant (tests/test_internal_model.py).
+    """
+    R0 = _quaternion_rotation(x[iq], x[iq + 1], x[iq + 2], x[iq + 3])
+    tau = np.zeros(8)
+    R_WF = np.empty((3, 3))
+    R_WM = np.empty((3, 3))
+    Rs = np.empty((5, 3, 3))
+    pF = np.empty((4, 3))
+    pc = np.empty((4, 3))
+    aW = np.empty((4, 3))
+    f = np.empty((4, 3))
+    n = np.empty((4, 3))
+    for leg in range(2):
+        Rs[0] = R0
+        pp = (x[iq + 4], x[iq + 5], x[iq + 6])
+        wp = (x[iv], x[iv + 1], x[iv + 2])
+        alp = (0.0, 0.0, 0.0)
+        ap = (a_trunk[0], a_trunk[1], a_trunk[2])
+        for j in range(4):
+            k = 4 * leg + j
+            Rp = Rs[j]
+            _mat3(Rp, R_PF[k], R_WF)
+            p_F = _add(pp, _mv(Rp, p_PF[k]))
+            a = _mv(R_WF, axes[k])
+            qd, qdd = x[qd_index[k]], qdd8[k]
+            w = _add(wp, _scale(a, qd))
+            al = _add(_add(alp, _cr(wp, _scale(a, qd))), _scale(a, qdd))
+            _mat3(R_WF, _axis_rotation(axes[k], x[q_index[k]]), R_WM)
+            _mat3(R_WM, R_MB[k], Rs[j + 1])
+            R = Rs[j + 1]
+            p = _add(p_F, _mv(R_WM, p_MB[k]))
+            r1 = _sub(p_F, pp)
+            r2 = _sub(p, p_F)
+            acc = _add(_add(_add(ap, _cr(alp, r1)), _add(_cr(wp, _cr(wp, r1)), _cr(al, r2))), _cr(w, _cr(w, r2)))
+            c = _mv(R, com_B[k])
+            a_c = _add(_add(acc, _cr(al, c)), _cr(w, _cr(w, c)))
+            # n = I_W α + ω × I_W ω with I_W = R I_B Rᵀ, applied as R (I_B (Rᵀ v))
+            Ial = _mv(R, _mv(I_com_B[k], _mtv(R, al)))
+            Iw = _mv(R, _mv(I_com_B[k], _mtv(R, w)))
+            nn = _add(Ial, _cr(w, Iw))
+            m = mass[k]
+            for i in range(3):
+                f[j, i] = m * a_c[i]
+                n[j, i] = nn[i]
+                pF[j, i] = p_F[i]
+                pc[j, i] = p[i] + c[i]
+                aW[j, i] = a[i]
+            pp, wp, alp, ap = p, w, al, acc
+        Fc = (0.0, 0.0, 0.0)
+        Nc = (0.0, 0.0, 0.0)
+        for j in range(3, -1, -1):
+            fj = (f[j, 0], f[j, 1], f[j, 2])
+            Nj = _add(_add((n[j, 0], n[j, 1], n[j, 2]), _cr(_sub((pc[j, 0], pc[j, 1], pc[j, 2]), (pF[j, 0], pF[j, 1], pF[j, 2])), fj)), Nc)
+            if j < 3:
+                Nj = _add(Nj, _cr((pF[j + 1, 0] - pF[j, 0], pF[j + 1, 1] - pF[j, 1], pF[j + 1, 2] - pF[j, 2]), Fc))
+            tau[4 * leg + j] = aW[j, 0] * Nj[0] + aW[j, 1] * Nj[1] + aW[j, 2] * Nj[2]
+            Fc, Nc = _add(fj, Fc), Nj
+    return tau
+
+
 class InverseDynamics(LeafSystem):
     """Joint torques that realise the desired accelerations (MODEL_SPEC §6.5, paper eq. 11).
 
@@ -158,8 +261,12 @@ class InverseDynamics(LeafSystem):
     the leg torques and are not reproduced.
     """
 
-    def __init__(self, controller_plant, q_joint_index, v_joint_index, trunk_body, R_WM: RotationMatrix):
+    def __init__(self, controller_plant, q_joint_index, v_joint_index, trunk_body, R_WM: RotationMatrix,
+                 method: str = "compiled"):
         super().__init__()
+        if method not in ("compiled", "drake"):
+            raise ValueError(f"inverse dynamics method must be 'compiled' or 'drake', got {method!r}")
+        self.method = method
         self._plant = controller_plant
         self._ctx = controller_plant.CreateDefaultContext()
         self._qi = np.asarray(q_joint_index, np.int64)
@@ -179,10 +286,35 @@ class InverseDynamics(LeafSystem):
         self._R_WM_np = np.ascontiguousarray(R_WM.matrix())
         self._iq = trunk_body.floating_positions_start()
         self._x = controller_plant.GetPositionsAndVelocities(self._ctx).copy()
+        self._rnea = self._compiled_constants() if method == "compiled" else None
         self.joint_state_port = self.DeclareVectorInputPort("joint_state", 2 * N_JOINTS)
         self.base_state_port = self.DeclareVectorInputPort("base_state", 12)
         self.desired_acceleration_port = self.DeclareVectorInputPort("desired_acceleration", N_JOINTS)
         self.joint_torque_port = self.DeclareVectorOutputPort("joint_torque", N_JOINTS, self._CalcTorque)
+
+    def _compiled_constants(self) -> tuple:
+        """Chain geometry and leg inertias of the controller plant for :func:`leg_inverse_dynamics`."""
+        from pydrake.multibody.tree import JointIndex
+
+        from .body import chain_constants
+
+        plant = self._plant
+        by_start = {}
+        for i in range(plant.num_joints()):
+            jt = plant.get_joint(JointIndex(i))
+            if jt.num_positions() == 1:
+                by_start[jt.position_start()] = jt
+        joints = [by_start[int(qi)] for qi in self._qi]
+        chain = chain_constants(plant, joints, self._trunk)
+        mass, com, I_com = np.zeros(8), np.zeros((8, 3)), np.zeros((8, 3, 3))
+        for k, jt in enumerate(joints):
+            M = jt.child_body().default_spatial_inertia()
+            mass[k], com[k] = M.get_mass(), M.get_com()
+            I_com[k] = M.Shift(M.get_com()).CalcRotationalInertia().CopyToFullMatrix3()
+        qd_index = (self._nq + self._vi).astype(np.int64)
+        a_trunk = self._vdot[self._iv + 3 : self._iv + 6].copy()  # −g: gravity as base acceleration
+        iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB = chain
+        return (iq, iv, q_index, qd_index, R_PF, p_PF, axes, R_MB, p_MB, mass, com, I_com, a_trunk)
 
     def _set_base(self, base12) -> None:
         """Pose and velocity of the trunk (base) in the controller plant's state vector."""
@@ -200,6 +332,8 @@ class InverseDynamics(LeafSystem):
         plant, ctx = self._plant, self._ctx
         self._set_base(base12)
         _scatter_joints(self._x, self._vdot, joint_state, qdd8, self._qi, self._nq + self._vi, self._vi)
+        if self._rnea is not None:
+            return leg_inverse_dynamics(self._x, qdd8, *self._rnea)
         plant.SetPositionsAndVelocities(ctx, self._x)
         return _gather(plant.CalcInverseDynamics(ctx, self._vdot, self._forces), self._vi)
 
