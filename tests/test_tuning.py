@@ -122,6 +122,13 @@ def test_gait_term_and_several_starts(monkeypatch):
     assert both.cost == pytest.approx((C0 + 1.0 + 2 * C0 - 4.0) / 2) and both.fell and both.fall_time == 3.5
     assert [s["initial_speed_m_s"] for s in both.info["starts"]] == [1.2, 1.4]
     assert not combine_starts([1.3], [walked]).fell
+    # end speed: the trunk COM over the last left stride, 1.1 m in 1.0 s
+    m = _walk(4, v)
+    m[-1, 3] = m[-2, 3] + [1.1, 0.0, 0.0]
+    r = WalkingObjective(WalkingCost(end_speed_weight=20.0, target_speed_m_s=1.3)).cost_of(
+        {**steady, "markers_at_left_heel_strikes": m, "left_heel_strike_times_s": [0.0, 1.0, 2.0, 3.0]})
+    assert r.info["end_speed_m_s"] == pytest.approx(1.1)
+    assert r.info["end_speed_term"] == pytest.approx(20.0 * 0.2 ** 2)
 
 
 def test_parameter_space_names_groups_bounds_and_errors():

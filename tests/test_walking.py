@@ -97,6 +97,9 @@ def test_walk_cli_writes_summary_and_gait_cycle(tmp_path):
         assert k in s, k
     assert set(s["joint_rmse_normalized"]) == {"hip_flexion", "hip_adduction", "knee_flexion", "ankle_dorsiflexion"}
     assert s["paper"]["joint_rmse_normalized"]["hip_flexion"] == 0.085
+    hr = s["human_range"]["cadence_steps_per_min"]
+    assert hr["range"] == pytest.approx([114.7 - 11.2, 114.7 + 11.2])
+    assert hr["inside"] == (hr["range"][0] <= s["cadence_steps_per_min"] <= hr["range"][1])
     rows = np.loadtxt(tmp_path / "gait_cycle.csv", delimiter=",", skiprows=1)
     assert rows.shape == (101, 9) and rows[0, 0] == 0 and rows[-1, 0] == 100
     head = (tmp_path / "joint_angles.mot").read_text().splitlines()[:7]

@@ -356,6 +356,9 @@ class WalkingCost:
       else the stimulation);
     * tracking: RMSE [rad] of the mean left stride (hip pitch, knee, ankle) against the human
       reference of :func:`human_reference_stride`;
+    * end speed: ``(v_end − target_speed)²`` with v_end the trunk-COM speed over the last left
+      stride (markers at the last two left heel strikes): a gait that slowly runs down is
+      penalised although it is still up at the end of the evaluation;
     * gait: ``z_cadence² + z_stance²``, the squared distances of the steady-state cadence and
       stance fraction from the human means in human SDs (``HUMAN`` of
       ``walker.experiments.walking``: 114.7 ± 5.6 steps/min, 0.603 ± 0.011); a gait too short to
@@ -372,6 +375,8 @@ class WalkingCost:
     effort_weight: float = field(0.0, range=(0.0, 1e6), doc="weight of the mean squared activation")
     tracking_weight: float = field(0.0, range=(0.0, 1e6), doc="weight of the stride RMSE against the human reference [1/rad]")
     gait_weight: float = field(0.0, range=(0.0, 1e6), doc="weight of z_cadence² + z_stance² against the human means and SDs")
+    end_speed_weight: float = field(0.0, range=(0.0, 1e6),
+                                    doc="weight of (v_end - target_speed)² [s²/m²], v_end over the last left stride")
     steady_after_s: float = field(4.0, range=(0.0, 3600.0), doc="the gait term measures cadence and stance after this time")
     start_speeds_m_s: list[float] = field([], range=(0.0, 2.5),
                                           doc="walk each candidate from each of these initial speeds (initial_speed_m_s) "
@@ -503,6 +508,16 @@ class WalkingObjective(Objective):
                 info["tracking_rmse_rad"] = rmse
                 info["tracking_term"] = c.tracking_weight * rmse
                 cost += info["tracking_term"]
+            if c.end_speed_weight:
+                ts = np.asarray(res.get("left_heel_strike_times_s", []), float)
+                if len(markers) >= 2 and len(ts) >= 2:
+                    d = markers[-1, 3] - markers[-2, 3]  # trunk COM, model axes (x forward, z right)
+                    v_end = float(np.hypot(d[0], d[2]) / max(ts[-1] - ts[-2], 1e-9))
+                else:
+                    v_end = 0.0
+                info["end_speed_m_s"] = v_end
+                info["end_speed_term"] = c.end_speed_weight * (v_end - c.target_speed_m_s) ** 2
+                cost += info["end_speed_term"]
             if c.gait_weight:
                 W = _walking_module()
                 dur = float(res.get("duration_s", 0.0))

@@ -32,8 +32,22 @@ PAPER = {
     "speed_m_s": 1.3,
     "note": "paper Fig. 2 (joint nRMSE vs human data); MODEL_SPEC §7.1: ≈1.19 m/s and 2.2 steps/s at the nominal theta_ref",
 }
-#: human ranges (Fukuchi et al. 2018 via shared/reference/gait/README.md): mean ± 2 SD
-HUMAN = {"speed_m_s": (1.24, 0.10), "cadence_steps_per_min": (114.7, 5.6), "stance_fraction": (0.603, 0.011)}
+#: healthy young adults at comfortable speed, (mean, SD) (Fukuchi, Fukuchi & Duarte 2018, PeerJ
+#: 6:e4640, via shared/reference/gait/README.md)
+HUMAN = {"speed_m_s": (1.24, 0.10), "cadence_steps_per_min": (114.7, 5.6), "stance_fraction": (0.603, 0.011),
+         "double_support_fraction": (0.204, 0.019)}
+#: "the human range" of a measure: mean ± 2 SD of :data:`HUMAN`
+HUMAN_RANGE_SD = 2.0
+
+
+def human_range_check(summary: dict) -> dict:
+    """``{measure: {"value", "range": [lo, hi], "inside"}}`` for the measures of :data:`HUMAN`."""
+    out = {}
+    for k, (mean, sd) in HUMAN.items():
+        v = summary.get(k)
+        lo, hi = mean - HUMAN_RANGE_SD * sd, mean + HUMAN_RANGE_SD * sd
+        out[k] = {"value": v, "range": [lo, hi], "inside": None if v is None else bool(lo <= v <= hi)}
+    return out
 
 _PNAMES = [p["name"] for p in raw()["reflex_params"]]
 _PVALUES = reflex_parameters()
@@ -307,6 +321,8 @@ def analyse_gait(res: dict, steady_after: float) -> dict:
         for a, b in zip(L[:-1], L[1:]):
             fr.append(float(np.mean(contact[a:b, 0] > 0.5)))
         out["stance_fraction"] = float(np.mean(fr))
+        both = (contact[:, 0] > 0.5) & (contact[:, 1] > 0.5)
+        out["double_support_fraction"] = float(np.mean([np.mean(both[a:b]) for a, b in zip(L[:-1], L[1:])]))
         ang = clinical_angles(q8, "left")
         cycles = {k: [] for k in CLINICAL}
         pct = np.linspace(0, 100, 101)
@@ -327,6 +343,7 @@ def analyse_gait(res: dict, steady_after: float) -> dict:
         out["joint_rmse_normalized"] = nr
     else:
         out.update(speed_m_s=None, cadence_steps_per_min=None, step_length_m=None, step_width_m=None, stance_fraction=None,
+                   double_support_fraction=None,
                    joint_rmse_normalized={k: None for k in CLINICAL}, n_cycles=0, gait_cycle=None)
     return out
 
@@ -359,10 +376,11 @@ def run_walk(scn: WalkScenario, out_dir, *, replay: bool = True, quiet: bool = F
         "fell": res["fell"], "fall_time_s": res["fall_time_s"], "fall_reason": res["fall_reason"],
         "duration_s": res["duration_s"], "distance_m": res["distance_m"],
         **{k: gait[k] for k in ("speed_m_s", "cadence_steps_per_min", "step_length_m", "step_width_m", "stance_fraction",
-                                "n_steps", "joint_rmse_normalized", "n_cycles", "steady_after_s")},
-        "human": HUMAN, "paper": PAPER,
+                                "double_support_fraction", "n_steps", "joint_rmse_normalized", "n_cycles", "steady_after_s")},
+        "human": {k: {"mean": m, "sd": sd} for k, (m, sd) in HUMAN.items()}, "paper": PAPER,
         "wall_s": res["wall_s"], "realtime_factor": res["duration_s"] / max(res["wall_s"], 1e-9),
     }
+    summary["human_range"] = human_range_check(summary)
     (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2))
     t, x = res["t"], res["plant_state"]
     body = res["body"]
