@@ -89,7 +89,12 @@ def test_walk_cli_writes_summary_and_gait_cycle(tmp_path):
     from walker.cli import main
 
     rc = main(["walk", "--duration", "2.5", "--out", str(tmp_path), "--no-replay", "--set", "steady_after_s=0.3"])
-    assert yaml_params(tmp_path)["theta0"] == -0.14  # the default parameter set is the Drake re-tune
+    # the default parameter set is the Drake re-tune, StepDur included
+    default = W.load_params_file(W.DEFAULT_PARAM_SET)
+    assert yaml_params(tmp_path)["theta0"] == default["params.theta0"] != W.ControllerParams().theta0
+    import yaml
+
+    assert yaml.safe_load((tmp_path / "scenario.yaml").read_text())["step_duration_s"] == default["step_duration_s"]
     assert rc == 0
     s = json.loads((tmp_path / "summary.json").read_text())
     for k in ("fell", "fall_time_s", "fall_reason", "duration_s", "distance_m", "speed_m_s", "cadence_steps_per_min",

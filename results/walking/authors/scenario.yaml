@@ -5,6 +5,8 @@ force_distribution: as_built
 muscle_substeps: 0
 state_estimate_start: as_built
 reflex_filters: as_built
+step_duration_s: 0.5
+initial_speed_m_s: 1.3
 steady_after_s: 4.0
 log_period_s: 0.001
 replay_fps: 50.0

@@ -5,6 +5,8 @@ force_distribution: as_built
 muscle_substeps: 0
 state_estimate_start: as_built
 reflex_filters: as_built
+step_duration_s: 0.5334089795927315
+initial_speed_m_s: 1.3
 steady_after_s: 4.0
 log_period_s: 0.001
 replay_fps: 50.0
@@ -27,11 +29,11 @@ params:
   loff_BFSH: 0.783773696247458
   K_BFSH: 1.169770204813124
   G_GAS: 0.001420038692239
-  kp_HFL: 0.159928337005625
-  kd_HFL: 0.130386389789699
-  kp_GLU: 0.486184074319788
-  kd_GLU: 0.128572131321746
-  k_HAM_GLU: 1.296062721553886
+  kp_HFL: 0.15717612963217403
+  kd_HFL: 0.13633893243962783
+  kp_GLU: 0.45454683317104844
+  kd_GLU: 0.1276238698803107
+  k_HAM_GLU: 1.2682718287275336
   loff_TA: 0.144232954682183
   K_TA: -0.136101612968966
   G_SOL_TA: 0.00023920406453
@@ -49,16 +51,16 @@ params:
   c_GLU_from_swHFL: 0.019844772128168
   c_GLU_from_swRF: 0.057719336660499
   c_HAM_from_M4GLU: 1.303837761265876
-  theta0: -0.14
-  cd_early: 0.470750800780965
-  cv_early: 0.173853178764041
-  cd_lat_early: 0.133702489179586
-  cv_lat_early: 0.30909342610265
-  cd_late: 0.298492561015485
-  cv_late: 0.196032366729759
-  cd_lat_late: 0.015519778212749
-  cv_lat_late: 0.343119300552458
-  swh_early: 0.4372
-  swk_early: 2.0394
-  swh_late: -0.2062
-  swk_late: 3.1154
+  theta0: -0.14009547156739754
+  cd_early: 0.44220328538186915
+  cv_early: 0.19521023110016827
+  cd_lat_early: 0.21050594152292756
+  cv_lat_early: 0.29423823654811404
+  cd_late: 0.2919991493391554
+  cv_late: 0.21606175622467888
+  cd_lat_late: 0.009482562940113133
+  cv_lat_late: 0.37652298275086843
+  swh_early: 0.44578052596098505
+  swk_early: 2.0875104119631605
+  swh_late: -0.17200837420149817
+  swk_late: 3.1138371084123837
