@@ -98,7 +98,8 @@ def walking(sim_time: float, contact_solver: str = "tamsi") -> float:
     # the default parameter set of `walker walk`
     overrides = [f"{k}={v}" for k, v in W.load_params_file(W.DEFAULT_PARAM_SET).items()]
     scn = load_scenario(W.WalkScenario, None, overrides)
-    wd = build_walker(contact_solver=contact_solver, params=W.params_vector(scn.params), step_duration=scn.step_duration_s)
+    wd = build_walker(contact_solver=contact_solver, params=W.params_vector(scn.params), step_duration=scn.step_duration_s,
+                      double_support=scn.double_support_s)
     sim = Simulator(wd.diagram)
     wd.initialize(sim.get_mutable_context())
     sim.Initialize()

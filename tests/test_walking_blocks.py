@@ -326,7 +326,12 @@ def test_leg_selector_routing_and_feedthrough():
     np.testing.assert_array_equal(sel.GetOutputPort("stimulation").Eval(ctx), np.concatenate([st_l, sw[11:]]))
     sel.GetInputPort("left_stance").FixValue(ctx, [0.0])
     np.testing.assert_array_equal(sel.GetOutputPort("stimulation").Eval(ctx), np.concatenate([sw[:11], st_r]))
-    assert all(_feedthrough(sel).values()) and len(_feedthrough(sel)) == 4
+    # double-support window: the trailing (swing) leg keeps its stance stimulation too
+    sel.GetInputPort("trailing_stance").FixValue(ctx, [1.0])
+    np.testing.assert_array_equal(sel.GetOutputPort("stimulation").Eval(ctx), np.concatenate([st_l, st_r]))
+    sel.GetInputPort("trailing_stance").FixValue(ctx, [0.0])
+    np.testing.assert_array_equal(sel.GetOutputPort("stimulation").Eval(ctx), np.concatenate([sw[:11], st_r]))
+    assert all(_feedthrough(sel).values()) and len(_feedthrough(sel)) == 5
 
 
 # --------------------------------------------------------------------------------------
@@ -342,7 +347,8 @@ def _run_fsm(contact_fn, t_end, h=H, **kwargs):
         t = k * h
         ctx.SetTime(t)
         fsm.GetInputPort("contact").FixValue(ctx, contact_fn(t))
-        out = {name: fsm.GetOutputPort(name).Eval(ctx).copy() for name in ("phase", "left_stance", "early", "swing_mask", "state")}
+        out = {name: fsm.GetOutputPort(name).Eval(ctx).copy()
+               for name in ("phase", "left_stance", "early", "swing_mask", "state", "trailing_stance")}
         rows.append((t, out))
         before = int(out["state"][0])
         ctx.get_mutable_discrete_state().SetFrom(fsm.EvalUniquePeriodicDiscreteUpdate(ctx))
@@ -404,9 +410,29 @@ def test_fsm_step_duration_scales_early_swing_and_the_plan_phases():
         GaitStateMachine(H, step_duration=0.1)
 
 
+def test_fsm_double_support_window_follows_each_heel_strike():
+    """double_support 0.05 s: trailing_stance is 1 for 0.05 s after each late -> early
+    transition (heel strike), 0 otherwise, and always 0 as built."""
+    def contact(t):
+        return [1.0, float(t >= 0.42)]
+
+    _, rows, tr = _run_fsm(contact, 0.6, h=1e-3, double_support=0.05)
+    flag = {round(t, 6): out["trailing_stance"][0] for t, out in rows}
+    hs = tr[1][0]  # 1 -> 2 at the right heel strike
+    assert tr[1][1:] == (1, 2) and hs == pytest.approx(0.42)
+    # sampled before each update: on from the update after the strike until 0.05 s after it
+    on = [t for t, v in flag.items() if v > 0.5]
+    assert min(on) == pytest.approx(hs + 1e-3) and max(on) == pytest.approx(hs + 0.05)
+    assert all(v == 0.0 for t, v in flag.items() if t <= hs)  # early swing at the start is not a heel strike
+    _, rows, _ = _run_fsm(contact, 0.6, h=1e-3)
+    assert all(out["trailing_stance"][0] == 0.0 for _, out in rows)
+    with pytest.raises(ValueError, match="double_support = 0.4 s is out of range"):
+        GaitStateMachine(H, double_support=0.4)
+
+
 def test_fsm_outputs_are_state_outputs():
     fsm = GaitStateMachine(H)
-    assert not any(_feedthrough(fsm).values()) and len(_feedthrough(fsm)) == 5
+    assert not any(_feedthrough(fsm).values()) and len(_feedthrough(fsm)) == 6
     ctx = fsm.CreateDefaultContext()
     ctx.SetTime(1.0)
     fsm.set_state(ctx, 3, time_in_state=0.05)

@@ -258,7 +258,8 @@ class WalkerDiagram:
 
 def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_substeps: int | None = None,
                  force_distribution: str = "as_built", params=None, log_period: float | None = None,
-                 state_estimate_start: str = "as_built", step_duration: float | None = None) -> WalkerDiagram:
+                 state_estimate_start: str = "as_built", step_duration: float | None = None,
+                 double_support: float = 0.0) -> WalkerDiagram:
     """The walking model (MODEL_SPEC §1.2): free body on the ground, spinal and supraspinal layers.
 
     Signal flow in addition to :func:`build_fixed_trunk`::
@@ -275,7 +276,8 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_
     ``state_estimate_start``: ``"as_built"`` starts the internal model's q̂ at
     ``init_q_del`` with channels 7–8 (right knee, ankle) at 0 and q̂̇ = 0 (§2.9, §8 item 9),
     ``"settled"`` at q(0). ``step_duration``: the state machine's StepDur [s] (default 0.5 s,
-    as built; :class:`walker.gait.GaitStateMachine`).
+    as built; :class:`walker.gait.GaitStateMachine`). ``double_support`` [s]: how long after a
+    heel strike the trailing leg keeps its stance reflexes (0 as built).
     """
     from .gait import STEP_DURATION, BalanceControl, ContactSensor, GaitStateMachine, add_vestibular
     from .params import initial_joint_angles, mat_file
@@ -299,7 +301,8 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_
     builder.Connect(vest.world_sensors, core.inv_dyn.GetInputPort("base_state"))
     contact = builder.AddNamedSystem("contact_sensor", ContactSensor(body))
     builder.Connect(body.plant.get_state_output_port(), contact.GetInputPort("state"))
-    fsm = builder.AddNamedSystem("gait_state_machine", GaitStateMachine(period, STEP_DURATION if step_duration is None else step_duration))
+    fsm = builder.AddNamedSystem("gait_state_machine", GaitStateMachine(period, STEP_DURATION if step_duration is None else step_duration,
+                                                                         double_support))
     builder.Connect(contact.GetOutputPort("contact"), fsm.GetInputPort("contact"))
     balance = builder.AddNamedSystem("balance_control", BalanceControl(period, params=params))
     builder.Connect(vest.body_sensors, balance.GetInputPort("body_sensors"))
@@ -321,6 +324,7 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_
     builder.Connect(stance["right"].GetOutputPort("stimulation"), selector.GetInputPort("stance_stimulation_right"))
     builder.Connect(core.reflex.GetOutputPort("stimulation"), selector.GetInputPort("swing_stimulation"))
     builder.Connect(fsm.GetOutputPort("left_stance"), selector.GetInputPort("left_stance"))
+    builder.Connect(fsm.GetOutputPort("trailing_stance"), selector.GetInputPort("trailing_stance"))
     builder.Connect(selector.GetOutputPort("stimulation"), core.muscles.GetInputPort("stimulation"))
 
     loggers = _log(builder, {

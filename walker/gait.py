@@ -86,15 +86,23 @@ class GaitStateMachine(LeafSystem):
     * ``left_stance`` (1): LeftRight = State0 ∨ State1 (1 ⇔ left leg stance, right swings);
     * ``early`` (1): EarlyLate = State0 ∨ State2 (1 ⇔ early swing);
     * ``swing_mask`` (8): 1 on the four joints of the swing leg;
-    * ``state`` (1): the FSM state 0..3.
+    * ``state`` (1): the FSM state 0..3;
+    * ``trailing_stance`` (1): 1 during the first ``double_support`` seconds after a heel
+      strike, while the trailing (new swing) leg keeps its stance reflexes
+      (:class:`walker.stance.LegSelector`); always 0 as built (``double_support = 0``: the
+      trailing leg switches to swing control at once, MODEL_SPEC §8 item 12).
     """
 
-    def __init__(self, period: float = 5e-4, step_duration: float = STEP_DURATION):
+    def __init__(self, period: float = 5e-4, step_duration: float = STEP_DURATION, double_support: float = 0.0):
         super().__init__()
         self.period = float(period)
         if not 0.2 <= step_duration <= 1.0:
             raise ValueError(f"step_duration = {step_duration} s is out of range: allowed [0.2, 1.0]")
+        if not 0.0 <= double_support <= 0.6 * step_duration:
+            raise ValueError(f"double_support = {double_support} s is out of range: allowed [0, {0.6 * step_duration:g}] "
+                             f"(within early swing)")
         self.step_duration = float(step_duration)
+        self.double_support = float(double_support)
         # as built StepDur = 0.5 s: 0.3 s early swing (and plan), 0.2 s late-swing plan
         scale = self.step_duration / STEP_DURATION
         self.early_swing_duration = EARLY_SWING_DURATION * scale
@@ -110,8 +118,9 @@ class GaitStateMachine(LeafSystem):
         self.early_port = self.DeclareStateOutputPort("early", self._out_index["early"])
         self.swing_mask_port = self.DeclareStateOutputPort("swing_mask", self._out_index["swing_mask"])
         self.state_port = self.DeclareStateOutputPort("state", self._out_index["state"])
+        self.trailing_stance_port = self.DeclareStateOutputPort("trailing_stance", self._out_index["trailing_stance"])
 
-    def outputs_of(self, fsm_state: int, phase_id: float) -> dict:
+    def outputs_of(self, fsm_state: int, phase_id: float, trailing: bool = False) -> dict:
         """The five outputs (see the class docstring) in FSM state ``fsm_state``."""
         mask = np.zeros(N_JOINTS)
         swing = 1 if fsm_state < 2 else 0  # left stance -> right leg (index 1) swings
@@ -122,6 +131,7 @@ class GaitStateMachine(LeafSystem):
             "early": np.array([float(fsm_state % 2 == 0)]),
             "swing_mask": mask,
             "state": np.array([float(fsm_state)]),
+            "trailing_stance": np.array([float(trailing)]),
         }
 
     # ---- state access ---------------------------------------------------------------------
@@ -159,8 +169,13 @@ class GaitStateMachine(LeafSystem):
                                  early_swing_duration=self.early_swing_duration)
         if s_next != s:
             discrete_state.get_mutable_vector(self._state_index).SetFromVector([float(s_next), t, phase_id + 1.0])
-            for name, v in self.outputs_of(s_next, phase_id + 1.0).items():
+            # a heel strike (late -> early) opens the double-support window of the trailing leg
+            trailing = self.double_support > 0.0 and s_next % 2 == 0
+            for name, v in self.outputs_of(s_next, phase_id + 1.0, trailing).items():
                 discrete_state.get_mutable_vector(self._out_index[name]).SetFromVector(v)
+        elif (context.get_discrete_state(self._out_index["trailing_stance"]).GetAtIndex(0) > 0.5
+              and t - t_entry >= self.double_support - 0.5 * self.period):
+            discrete_state.get_mutable_vector(self._out_index["trailing_stance"]).SetFromVector([0.0])
 
 
 # --------------------------------------------------------------------------------------

@@ -465,8 +465,10 @@ class LegSelector(LeafSystem):
 
     Inputs ``stance_stimulation_left`` (11), ``stance_stimulation_right`` (11),
     ``swing_stimulation`` (22, left then right), ``left_stance`` (1: the FSM's LeftRight
-    flag, 1 ⇔ left leg in stance; > 0.5 counts as true). Output ``stimulation`` (22).
-    Stateless, direct feedthrough from every input.
+    flag, 1 ⇔ left leg in stance; > 0.5 counts as true), ``trailing_stance`` (1, optional,
+    :class:`walker.gait.GaitStateMachine`): while 1 the swing leg too keeps its stance
+    stimulation (a double-support window; unconnected = 0, as built). Output
+    ``stimulation`` (22). Stateless, direct feedthrough from every input.
     """
 
     def __init__(self):
@@ -476,13 +478,16 @@ class LegSelector(LeafSystem):
         self.stance_stimulation_right_port = self.DeclareVectorInputPort("stance_stimulation_right", n)
         self.swing_stimulation_port = self.DeclareVectorInputPort("swing_stimulation", N_MUSCLES)
         self.left_stance_port = self.DeclareVectorInputPort("left_stance", 1)
+        self.trailing_stance_port = self.DeclareVectorInputPort("trailing_stance", 1)
         self.stimulation_port = self.DeclareVectorOutputPort("stimulation", N_MUSCLES, self._CalcStimulation)
 
     def _CalcStimulation(self, context, output):
         n = N_MUSCLES_LEG
         s = self.swing_stimulation_port.Eval(context)  # a fresh array: safe to overwrite
-        if self.left_stance_port.Eval(context)[0] > 0.5:
+        left = self.left_stance_port.Eval(context)[0] > 0.5
+        both = self.trailing_stance_port.HasValue(context) and self.trailing_stance_port.Eval(context)[0] > 0.5
+        if left or both:
             s[:n] = self.stance_stimulation_left_port.Eval(context)
-        else:
+        if not left or both:
             s[n:] = self.stance_stimulation_right_port.Eval(context)
         output.SetFromVector(s)

@@ -103,6 +103,9 @@ class WalkScenario:
     reflex_filters: str = field("as_built", choices=("as_built", "settled"))
     step_duration_s: float = field(0.5, range=(0.3, 0.8),
                                    doc="FSM StepDur (MODEL_SPEC §6.1): early swing 0.6x, late-swing plan 0.4x; as built 0.5")
+    double_support_s: float = field(0.0, range=(0.0, 0.15),
+                                    doc="trailing leg keeps its stance reflexes this long after contralateral heel strike "
+                                        "(0 as built, MODEL_SPEC §8 item 12)")
     initial_speed_m_s: float = field(1.3, range=(0.0, 2.5), doc="forward trunk velocity at t = 0 (MODEL_SPEC §2.9: 1.3)")
     steady_after_s: float = field(4.0, range=(0.0, 3600.0), doc="gait analysis ignores the start-up before this time")
     log_period_s: float = field(1e-3, range=(5e-4, 0.05), doc="a whole multiple of period_s")
@@ -123,7 +126,7 @@ DEFAULT_PARAM_SET = "drake"
 
 
 #: scenario fields that belong to a controller parameter set besides the 53 of ``params``
-CONTROLLER_FIELDS = ("step_duration_s",)
+CONTROLLER_FIELDS = ("step_duration_s", "double_support_s")
 
 
 def load_params_file(path) -> dict:
@@ -174,7 +177,8 @@ def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> dict
 
     wd = build_walker(period=scn.period_s, contact_solver=scn.contact_solver, muscle_substeps=scn.muscle_substeps or None,
                       force_distribution=scn.force_distribution, params=params_vector(scn.params), log_period=scn.log_period_s,
-                      state_estimate_start=scn.state_estimate_start, step_duration=scn.step_duration_s)
+                      state_estimate_start=scn.state_estimate_start, step_duration=scn.step_duration_s,
+                      double_support=scn.double_support_s)
     sim = Simulator(wd.diagram)
     ctx = sim.get_mutable_context()
     wd.initialize(ctx, reflex_filters=scn.reflex_filters, forward_speed=scn.initial_speed_m_s)
