@@ -58,8 +58,10 @@ def test_paper_cost_fall_versus_steady_walking():
     assert paper_cost(False, 3.0, _walk(2, v)) == pytest.approx(C0 + 0.01 + 2 * 50.0)
     assert paper_cost(False, 0.0, np.zeros((0, 7, 3))) == pytest.approx(C0 + 3 * 50.0)
     assert paper_cost(False, 3.0, _walk(2, v), missing_interval_m=0.0) == pytest.approx(C0 + 0.01)
-    # every fall (< 1 km) ranks behind every gait
+    # every fall ranks behind every gait, even one whose last state had diverged to an absurd distance
     assert paper_cost(True, 50.0, _walk(0)) > paper_cost(False, 0.0, np.zeros((0, 7, 3)))
+    assert paper_cost(True, 2.3e30, _walk(0)) == pytest.approx(2 * C0 - 0.999 * C0)
+    assert paper_cost(True, float("nan"), _walk(0)) == 2 * C0
 
 
 def test_walking_objective_cost_of_a_simulate_walk_result():

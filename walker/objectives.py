@@ -103,7 +103,9 @@ def paper_cost(fell: bool, fall_distance: float, marker_samples, *, c0: float = 
             paper is silent). 0 reproduces a bare eq. 22-23.
     """
     if fell:
-        return float(2 * c0 - fall_distance)
+        # a fall never ranks with a gait: x_fall is capped below c0 (and a NaN distance counts as 0)
+        x = float(fall_distance) if np.isfinite(fall_distance) else 0.0
+        return float(2 * c0 - min(max(x, 0.0), 0.999 * c0))
     p = np.asarray(marker_samples, float).reshape(-1, len(MARKERS), 3)
     missing = max(int(intervals) - max(len(p) - 1, 0), 0)
     return float(c0 + d_steady(p, intervals, norm) + missing_interval_m * missing)

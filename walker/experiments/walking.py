@@ -188,10 +188,13 @@ def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> dict
     last = {"p": p0}
 
     def check(t):
+        # x_fall is where the trunk was at the last check that found the model still up: a state
+        # that diverges within one chunk can be finite but absurd (1e30 m) before it turns NaN
+        reason = wd.body.failure_reason(pc)
         p_now = wd.body.trunk_position(pc)
-        if np.all(np.isfinite(p_now)):
+        if reason is None and np.all(np.isfinite(p_now)):
             last["p"] = p_now
-        return wd.body.failure_reason(pc)
+        return reason
 
     wall0 = _time.perf_counter()
     reason = advance_in_chunks(sim, scn.duration_s, chunk, check, progress)
