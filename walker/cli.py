@@ -79,8 +79,9 @@ def main(argv=None) -> int:
     w.add_argument("--duration", type=float, help="simulated seconds (default 20)")
     w.add_argument("--out", help="output folder (default runs/walk)")
     w.add_argument("--params", default="drake",
-                   help="controller parameters: 'drake' (default: the authors' set with the Drake re-tune of "
-                        "walker/data/params_drake.yaml), 'authors' (the published 53 values), or a YAML file "
+                   help="controller parameters: 'drake' (default: the Drake re-tune of walker/data/params_drake.yaml, "
+                        "with a double-support window), 'drake-no-ds' (as-built double support), 'authors' (the "
+                        "published 53 values), 'drake-cmaes', 'drake-theta0' (first re-tunes), or a YAML file "
                         "(a best.yaml of walker tune, or a name: value mapping)")
     w.add_argument("--scenario", help="YAML scenario file")
     w.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario field, e.g. --set contact_solver=sap")

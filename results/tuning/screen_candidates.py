@@ -47,7 +47,8 @@ def main():
         for line in open(Path(run) / "evaluations.jsonl"):
             r = json.loads(line)
             tag = f"{name}:{r['generation']}:{r['index']}"
-            if r["cost"] < a.below and (only is None or tag in only):
+            # (a cost below 0 is the x_fall bug of the double-support run, fixed since: not a gait)
+            if 0.0 <= r["cost"] < a.below and (only is None or tag in only):
                 jobs.append((name, r["generation"], r["index"], r["params"], a.duration, a.start, a.set))
     with ProcessPoolExecutor(a.workers) as ex:
         for out in ex.map(walk, jobs):

@@ -1,57 +1,62 @@
 # Controller parameters re-tuned for the Drake re-implementation (walker): the default of `walker walk`.
-# Overrides of the authors' 53 optimised parameters (MODEL_SPEC §4.3) plus the state machine's StepDur.
+# Overrides of the authors' 53 optimised parameters (MODEL_SPEC §4.3), the state machine's StepDur and a
+# double-support window (double_support_s; the original has none, MODEL_SPEC §8 item 12).
 #
-# Why: with the authors' set the Drake model slows from 1.3 to 0.4 m/s and falls at 6.7 s. A first re-tune
-# changed theta_ref only (params_drake_theta0.yaml) and walked 100 s, but its basin was so narrow that a
-# rounding-level change of the implementation (exact 1-ms delays, compiled kinematics) made it fall at 7.7 s.
-# This set was selected for robustness:
-#   1. CMA-ES (results/tuning/walking-multistart-15s/run.json): 19 parameters (theta_ref, StepDur, the 8
-#      foot-placement gains, the 4 swing targets, the 5 trunk-balance gains of M3), sigma 0.02, each candidate
-#      walked 15 s from 1.2 AND 1.4 m/s, cost = mean of (paper eq. 22-23 + 0.2 (z_cadence^2 + z_stance^2)
-#      + 10 (v - 1.3)^2); this set is generation 17, candidate 10 (cost 1005.03).
-#   2. Screening (results/tuning/robustness_screen.csv): the 47 candidates of two such runs that walked both
-#      starts were walked 60 s from the spec's 1.3 m/s (17 survived), 100 s (13 at > 1.1 m/s), 60 s from 1.15
-#      and from 1.45 m/s (7 survived all); of those 7 this one walked longest in a 200-s walk (fell at 191 s).
-# Measured with this set (walker walk --duration 100): see results/walking/drake-100s/summary.json.
-# StepDur: the paper calls the 0.3-s early swing "chosen in an ad-hoc way"; with 0.5 s fixed no balance
-# setting tried left 126-130 steps/min (human 114.7 +- 5.6; the authors' own model 127-137).
+# Why: with the authors' set the Drake model slows from 1.3 to 0.4 m/s and falls (4.8 s). The previous default
+# (params_drake_no_ds.yaml, as-built double support) walks 100 s at 116.5 steps/min but with a stance fraction
+# of 0.55 (human 0.603 +- 0.011): the trailing leg is switched to swing control at the contralateral heel strike.
+# Keeping it under its stance reflexes for ~37 ms raises the stance fraction into the human range.
+# How this set was found:
+#   1. CMA-ES (results/tuning/walking-double-support/run.json) from params_drake_no_ds.yaml with
+#      double_support_s = 0.04: 20 parameters (double_support_s, theta_ref, StepDur, the 8 foot-placement
+#      gains, the 4 swing targets, the 5 trunk-balance gains of M3), sigma 0.02, each candidate walked 15 s
+#      from 1.2 AND 1.4 m/s, cost = mean of (paper eq. 22-23 + 0.2 (z_cadence^2 + z_stance^2)
+#      + 20 (v_end - 1.25)^2); stopped after 32 generations; this set is generation 26, candidate
+#      6 (cost 1003.04).
+#   2. Screening (results/tuning/robustness_screen.csv): of the 25 candidates that walked both starts, 12
+#      walked 60 s from 1.3 m/s; of the 5 with speed, cadence and stance fraction in the human range, 2 walked
+#      100 s from 1.3 and 60 s from 1.15 and from 1.45 m/s; this one is the faster (1.22 m/s) and also walks
+#      60 s with the SAP contact solver; in a 200-s walk it falls at 162 s.
+# Measured with this set: results/walking/drake-100s/summary.json.
 # Changed (authors' value -> this set):
-#   theta0          -0.127748 -> -0.140095
-#   step_duration_s  0.500000 ->  0.533409   (FSM StepDur: early swing 0.320 s, late-swing plan 0.213 s)
-#   cd_early         0.470751 ->  0.442203
-#   cv_early         0.173853 ->  0.195210
-#   cd_lat_early     0.133702 ->  0.210506
-#   cv_lat_early     0.309093 ->  0.294238
-#   cd_late          0.298493 ->  0.291999
-#   cv_late          0.196032 ->  0.216062
-#   cd_lat_late      0.015520 ->  0.009483
-#   cv_lat_late      0.343119 ->  0.376523
-#   swh_early        0.437200 ->  0.445781
-#   swk_early        2.039400 ->  2.087510
-#   swh_late        -0.206200 -> -0.172008
-#   swk_late         3.115400 ->  3.113837
-#   kp_GLU           0.486184 ->  0.454547
-#   kd_GLU           0.128572 ->  0.127624
-#   kp_HFL           0.159928 ->  0.157176
-#   kd_HFL           0.130386 ->  0.136339
-#   k_HAM_GLU        1.296063 ->  1.268272
-step_duration_s: 0.5334089795927315
+#   double_support_s  0.000000 ->  0.036668   (the trailing leg keeps its stance reflexes 36.7 ms after heel strike)
+#   theta0           -0.127748 -> -0.120670
+#   step_duration_s   0.500000 ->  0.547755   (FSM StepDur: early swing 0.329 s, late-swing plan 0.219 s)
+#   cd_early          0.470751 ->  0.475599
+#   cv_early          0.173853 ->  0.153001
+#   cd_lat_early      0.133702 ->  0.167258
+#   cv_lat_early      0.309093 ->  0.308857
+#   cd_late           0.298493 ->  0.290337
+#   cv_late           0.196032 ->  0.242410
+#   cd_lat_late       0.015520 ->  0.001649
+#   cv_lat_late       0.343119 ->  0.429233
+#   swh_early         0.437200 ->  0.474722
+#   swk_early         2.039400 ->  2.140889
+#   swh_late         -0.206200 -> -0.259618
+#   swk_late          3.115400 ->  3.062283
+#   kp_GLU            0.486184 ->  0.451555
+#   kd_GLU            0.128572 ->  0.140157
+#   kp_HFL            0.159928 ->  0.166137
+#   kd_HFL            0.130386 ->  0.145906
+#   k_HAM_GLU         1.296063 ->  1.266893
+step_duration_s: 0.5477554645732351
+double_support_s: 0.03666769383541583
 params:
-  theta0: -0.14009547156739754
-  cd_early: 0.44220328538186915
-  cv_early: 0.19521023110016827
-  cd_lat_early: 0.21050594152292756
-  cv_lat_early: 0.29423823654811404
-  cd_late: 0.2919991493391554
-  cv_late: 0.21606175622467888
-  cd_lat_late: 0.009482562940113133
-  cv_lat_late: 0.37652298275086843
-  swh_early: 0.44578052596098505
-  swk_early: 2.0875104119631605
-  swh_late: -0.17200837420149817
-  swk_late: 3.1138371084123837
-  kp_GLU: 0.45454683317104844
-  kd_GLU: 0.1276238698803107
-  kp_HFL: 0.15717612963217403
-  kd_HFL: 0.13633893243962783
-  k_HAM_GLU: 1.2682718287275336
+  theta0: -0.1206704406588589
+  cd_early: 0.47559851609367
+  cv_early: 0.15300068630480793
+  cd_lat_early: 0.16725771995733246
+  cv_lat_early: 0.3088571015976538
+  cd_late: 0.2903371524851863
+  cv_late: 0.24241000661797907
+  cd_lat_late: 0.0016493235894250967
+  cv_lat_late: 0.42923338809912415
+  swh_early: 0.47472176885524786
+  swk_early: 2.1408889273777105
+  swh_late: -0.2596177729373992
+  swk_late: 3.0622825905466313
+  kp_GLU: 0.45155526041757793
+  kd_GLU: 0.14015737825928987
+  kp_HFL: 0.16613692077019332
+  kd_HFL: 0.14590566563913004
+  k_HAM_GLU: 1.2668925405327383

@@ -120,8 +120,8 @@ class WalkScenario:
 
 
 #: named parameter sets for ``walker walk --params NAME``
-PARAM_SETS = {"authors": None, "drake": DATA_DIR / "params_drake.yaml", "drake-theta0": DATA_DIR / "params_drake_theta0.yaml",
-              "drake-cmaes": DATA_DIR / "params_drake_cmaes.yaml"}
+PARAM_SETS = {"authors": None, "drake": DATA_DIR / "params_drake.yaml", "drake-no-ds": DATA_DIR / "params_drake_no_ds.yaml",
+              "drake-theta0": DATA_DIR / "params_drake_theta0.yaml", "drake-cmaes": DATA_DIR / "params_drake_cmaes.yaml"}
 DEFAULT_PARAM_SET = "drake"
 
 
