@@ -47,7 +47,7 @@ def _walk(args) -> int:
         return 2
     out = Path(args.out or "runs/walk")
     s = run_walk(scn, out, replay=not args.no_replay)
-    keys = ("fell", "fall_time_s", "fall_reason", "duration_s", "distance_m", "speed_m_s", "cadence_steps_per_min",
+    keys = ("fell", "fall_time_s", "fall_reason", "stop_reason", "duration_s", "distance_m", "speed_m_s", "cadence_steps_per_min",
             "step_length_m", "step_width_m", "stance_fraction", "double_support_fraction", "n_steps", "joint_rmse_normalized", "paper",
             "human_range")
     from .reporting import jsonable

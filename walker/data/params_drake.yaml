@@ -16,7 +16,7 @@
 #   2. Screening (results/tuning/robustness_screen.csv): of the 25 candidates that walked both starts, 12
 #      walked 60 s from 1.3 m/s; of the 5 with speed, cadence and stance fraction in the human range, 2 walked
 #      100 s from 1.3 and 60 s from 1.15 and from 1.45 m/s; this one is the faster (1.22 m/s) and also walks
-#      60 s with the SAP contact solver; in a 200-s walk it falls at 162 s.
+#      60 s with the SAP contact solver; asked for 200 s it walks to the edge of the 400-m ground (160.7 s).
 # Measured with this set: results/walking/drake-100s/summary.json.
 # Changed (authors' value -> this set):
 #   double_support_s  0.000000 ->  0.036668   (the trailing leg keeps its stance reflexes 36.7 ms after heel strike)

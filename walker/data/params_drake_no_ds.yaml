@@ -13,7 +13,8 @@
 #      + 10 (v - 1.3)^2); this set is generation 17, candidate 10 (cost 1005.03).
 #   2. Screening (results/tuning/robustness_screen.csv): the 47 candidates of two such runs that walked both
 #      starts were walked 60 s from the spec's 1.3 m/s (17 survived), 100 s (13 at > 1.1 m/s), 60 s from 1.15
-#      and from 1.45 m/s (7 survived all); of those 7 this one walked longest in a 200-s walk (fell at 191 s).
+#      and from 1.45 m/s (7 survived all); of those 7 this one walked longest in a 200-s walk (191 s; rechecked
+#      with the ground-edge stop: it walks to the edge of the 400-m ground, 189 s, 242 m on a curving path).
 # Measured with this set (walker walk --duration 100): see results/walking/drake-no-ds-100s/summary.json.
 # StepDur: the paper calls the 0.3-s early swing "chosen in an ad-hoc way"; with 0.5 s fixed no balance
 # setting tried left 126-130 steps/min (human 114.7 +- 5.6; the authors' own model 127-137).

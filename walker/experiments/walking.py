@@ -160,10 +160,18 @@ def load_params_file(path) -> dict:
 
 
 # ------------------------------------------------------------------------ simulation
+#: half the side of the spec's 400 × 400 m ground brick (MODEL_SPEC §2.1) [m]
+GROUND_HALF_EXTENT_M = 0.5 * float(min(raw()["contact"]["ground_brick_m"][0], raw()["contact"]["ground_brick_m"][2]))
+#: a walk stops (without a fall) when the trunk comes this close to the ground's edge [m]
+EDGE_MARGIN_M = 2.0
+
+
 def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> dict:
     """Run the walking diagram; the contract the tuner relies on.
 
     Returns a dict with ``fell`` (bool), ``fall_time_s`` (None or s), ``fall_reason``,
+    ``stop_reason`` (None, or why the walk ended early without a fall: the trunk came within
+    :data:`EDGE_MARGIN_M` of the edge of the spec's ground, ~160 s at 1.25 m/s),
     ``distance_m`` (horizontal distance of the trunk COM from its start, the paper's
     x_fall when fallen), ``markers_at_left_heel_strikes`` ((k, 7, 3): Ball_R, ankle_R,
     hip_R, trunk COM, hip_L, Ball_L, ankle_L, model axes), the logs (``t``,
@@ -194,6 +202,11 @@ def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> dict
         p_now = wd.body.trunk_position(pc)
         if reason is None and np.all(np.isfinite(p_now)):
             last["p"] = p_now
+            edge = max(abs(p_now[0]), abs(p_now[2]))
+            if edge > GROUND_HALF_EXTENT_M - EDGE_MARGIN_M:
+                last["edge"] = (f"reached the edge of the ground at t = {t:.2f} s: trunk {edge:.1f} m from the origin, "
+                                f"the {2 * GROUND_HALF_EXTENT_M:g} m ground brick of MODEL_SPEC §2.1 ends at {GROUND_HALF_EXTENT_M:g} m")
+                return last["edge"]
         return reason
 
     wall0 = _time.perf_counter()
@@ -203,12 +216,14 @@ def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> dict
     out = {name: lg.FindLog(ctx).data().T.copy() for name, lg in wd.loggers.items()}
     out["t"] = wd.loggers["plant_state"].FindLog(ctx).sample_times().copy()
     t_end = float(ctx.get_time())
-    fell = reason is not None
+    stop_reason = last.get("edge")  # the walk ended without a fall
+    fell = reason is not None and stop_reason is None
+    reason = None if stop_reason else reason
     # a run that ends in NaN reports the distance of its last finite state
     dist = float(np.hypot(p_last[0] - p0[0], p_last[2] - p0[2]))
     out.update(
-        fell=fell, fall_time_s=t_end if fell else None, fall_reason=reason, duration_s=t_end, wall_s=wall,
-        distance_m=dist, body=wd.body,
+        fell=fell, fall_time_s=t_end if fell else None, fall_reason=reason, stop_reason=stop_reason, duration_s=t_end,
+        wall_s=wall, distance_m=dist, body=wd.body,
     )
     out["log_period_s"] = scn.log_period_s
     left = heel_strike_indices(out["contact"][:, 0], scn.log_period_s)
@@ -379,9 +394,12 @@ def run_walk(scn: WalkScenario, out_dir, *, replay: bool = True, quiet: bool = F
     res = simulate_walk(scn, progress=None if quiet else progress_printer("walk"))
     if res["fell"] and not quiet:
         sys.stderr.write(f"\nfell at t = {res['fall_time_s']:.2f} s: {res['fall_reason']}\n")
+    if res["stop_reason"] and not quiet:
+        sys.stderr.write(f"\nstopped: {res['stop_reason']}\n")
     gait = analyse_gait(res, min(scn.steady_after_s, 0.5 * res["duration_s"]))
     summary = {
         "fell": res["fell"], "fall_time_s": res["fall_time_s"], "fall_reason": res["fall_reason"],
+        "stop_reason": res["stop_reason"],
         "duration_s": res["duration_s"], "distance_m": res["distance_m"],
         **{k: gait[k] for k in ("speed_m_s", "cadence_steps_per_min", "step_length_m", "step_width_m", "stance_fraction",
                                 "double_support_fraction", "n_steps", "joint_rmse_normalized", "n_cycles", "steady_after_s")},
