@@ -465,12 +465,21 @@ class ProcessBackend:
         self._procs.update(getattr(self._ex, "_processes", None) or {})
 
     def _exit_codes(self) -> list:
-        deadline = time.monotonic() + 2.0  # a dying process closes its pipes before its exit status exists
-        for p in self._procs.values():
-            with contextlib.suppress(Exception):
-                p.join(max(deadline - time.monotonic(), 0.0))
-        codes = [p.exitcode for p in self._procs.values() if p.exitcode is not None]
-        return sorted(set(codes), key=lambda c: (c == -signal.SIGTERM, c))
+        """Exit codes of the pool's processes, the dead worker's first (the executor SIGTERMs
+        the others when it breaks). A dying process closes its pipes before its exit status
+        exists, so wait for it: 2 s, and up to 10 s more while only SIGTERM codes are known."""
+        def collect(seconds):
+            deadline = time.monotonic() + seconds
+            for p in self._procs.values():
+                with contextlib.suppress(Exception):
+                    if p.exitcode is None:
+                        p.join(max(deadline - time.monotonic(), 0.0))
+            return {p.exitcode for p in self._procs.values() if p.exitcode is not None}
+
+        codes = collect(2.0)
+        if not codes - {-signal.SIGTERM} and any(p.exitcode is None for p in self._procs.values()):
+            codes = collect(10.0)
+        return sorted(codes, key=lambda c: (c == -signal.SIGTERM, c))
 
     def _kill(self):
         if self._ex is None:
