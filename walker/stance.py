@@ -152,6 +152,16 @@ def stance_stimulation(F_short, F_mid, F_long, l_mid, l_long, theta, omega, thet
     return np.minimum(np.maximum(m.sum(axis=0), S_ST_MIN), S_ST_MAX)
 
 
+def _leg_and_params(leg: str, params) -> tuple:
+    """Checked ``(leg, p1..p53 array)`` of a stance block (default: the optimised set)."""
+    if leg not in LEGS:
+        raise ValueError(f"leg must be one of {LEGS}, got {leg!r}")
+    p = np.array(reflex_parameters() if params is None else params, dtype=float)
+    if p.shape != (53,):
+        raise ValueError(f"params must hold p1..p53, got shape {p.shape}")
+    return leg, p
+
+
 class StanceReflexes(LeafSystem):
     r"""Stance-leg reflexes of one leg (MODEL_SPEC §4.2; Song & Geyer 2015, paper "Stance leg").
 
@@ -195,13 +205,8 @@ class StanceReflexes(LeafSystem):
 
     def __init__(self, leg: str, params=None):
         super().__init__()
-        if leg not in LEGS:
-            raise ValueError(f"leg must be one of {LEGS}, got {leg!r}")
-        self.leg = leg
+        self.leg, self._p = _leg_and_params(leg, params)
         self.set_name(f"stance_reflexes_{leg}")
-        self._p = np.array(reflex_parameters() if params is None else params, dtype=float)
-        if self._p.shape != (53,):
-            raise ValueError(f"params must hold p1..p53, got shape {self._p.shape}")
         n = N_MUSCLES_LEG
         self.force_short_port = self.DeclareVectorInputPort("force_short", n)
         self.force_mid_port = self.DeclareVectorInputPort("force_mid", n)
@@ -357,14 +362,9 @@ class DelayedStanceReflexes(LeafSystem):
 
     def __init__(self, leg: str, period: float, params=None):
         super().__init__()
-        if leg not in LEGS:
-            raise ValueError(f"leg must be one of {LEGS}, got {leg!r}")
-        self.leg = leg
+        self.leg, self._p = _leg_and_params(leg, params)
         self.set_name(f"stance_reflexes_{leg}")
         self._period = float(period)
-        self._p = np.array(reflex_parameters() if params is None else params, dtype=float)
-        if self._p.shape != (53,):
-            raise ValueError(f"params must hold p1..p53, got shape {self._p.shape}")
         self.backs = np.array([stance_delay_steps(DELAY_OF_CLASS[c], period) for c in ("short", "mid", "long", "trunk")],
                               dtype=np.int64)
         self.depth = int(self.backs.max()) + 1
