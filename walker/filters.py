@@ -6,7 +6,9 @@ first-order blocks
 * ``LPF_tau``  = 1/(tau s + 1)      (low-pass),
 * ``DER_tau``  = s/(tau s + 1)      (filtered derivative),
 
-and, in the stance reflexes only, pure transport delays. Here every block is
+and, in the stance reflexes only, pure transport delays (the walking diagram holds those
+as a ring buffer inside :class:`walker.stance.DelayedStanceReflexes`; :func:`transport_delay`
+is the general C++ block for other diagrams). Here every block is
 discrete with period ``h``. For an input held constant over each period (zero-order
 hold) the low-pass filter has the exact discrete form
 
