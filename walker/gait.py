@@ -24,7 +24,7 @@ from pydrake.systems.primitives import MatrixGain, Multiplexer
 from .body import FOOT_CONTACT_POINTS, R_WM, Body
 from .filters import filtered_derivative, low_pass_filter, lowpass_coefficient
 from .params import LEGS, N_JOINTS, N_JOINTS_LEG, mat_file, raw, reflex_parameters
-from .sensors import foot_contact_flags, foot_sphere_heights, raw_sensors, sphere_heights_kernel, vestibular_kernel
+from .sensors import contact_flags_of, foot_sphere_heights, raw_sensors, sphere_heights_kernel, vestibular_kernel
 
 _CONTROL = raw()["control"]
 _FSM = _CONTROL["fsm"]
@@ -121,7 +121,7 @@ class GaitStateMachine(LeafSystem):
         self.trailing_stance_port = self.DeclareStateOutputPort("trailing_stance", self._out_index["trailing_stance"])
 
     def outputs_of(self, fsm_state: int, phase_id: float, trailing: bool = False) -> dict:
-        """The five outputs (see the class docstring) in FSM state ``fsm_state``."""
+        """The six outputs (see the class docstring) in FSM state ``fsm_state``."""
         mask = np.zeros(N_JOINTS)
         swing = 1 if fsm_state < 2 else 0  # left stance -> right leg (index 1) swings
         mask[swing * N_JOINTS_LEG : (swing + 1) * N_JOINTS_LEG] = 1.0
@@ -135,9 +135,6 @@ class GaitStateMachine(LeafSystem):
         }
 
     # ---- state access ---------------------------------------------------------------------
-    def _fsm(self, context) -> int:
-        return int(round(context.get_discrete_state(self._state_index).GetAtIndex(0)))
-
     def time_in_state(self, context) -> float:
         """Time spent in the current FSM state at ``context``'s time [s]."""
         return context.get_time() - context.get_discrete_state(self._state_index).GetAtIndex(1)
@@ -189,7 +186,7 @@ ANKLE_TARGET_ACCEL_EARLY = float(_ANKLE["accel_early_rad_s2"])
 ANKLE_TARGET_ACCEL_LATE = float(_ANKLE["accel_late_rad_s2"])
 
 # 13-vector body-frame sensor layout (§2.10)
-D_LEFT, D_RIGHT, V_HEADING = slice(0, 3), slice(3, 6), slice(6, 9)
+D_LEFT, D_RIGHT, V_HEADING = 0, 3, 6  # first slot of d_L (3), d_R (3), v_h (3)
 TRUNK_ROT_SAG, TRUNK_ROT_LAT, TRUNK_ROT_VEL_SAG, TRUNK_ROT_VEL_LAT = 9, 10, 11, 12
 
 
@@ -223,9 +220,9 @@ def balance_filter_inputs(sensors13, left_stance, early, p):
     applied after the filter.
     """
     cd, cv, cd_lat, cv_lat, swh, _ = balance_gains(early, p)
-    d0 = 0 if left_stance else 3  # d_L or d_R (slots 0-2 / 3-5)
-    phi_sag = swh + cv * sensors13[6] + cd * (-sensors13[d0])
-    phi_lat = 0.0 + cv_lat * sensors13[8] + cd_lat * (-sensors13[d0 + 2])
+    d = D_LEFT if left_stance else D_RIGHT  # d of the stance leg
+    phi_sag = swh + cv * sensors13[V_HEADING] + cd * (-sensors13[d])
+    phi_lat = 0.0 + cv_lat * sensors13[V_HEADING + 2] + cd_lat * (-sensors13[d + 2])
     return math.pi - phi_sag + sensors13[TRUNK_ROT_SAG], phi_lat + sensors13[TRUNK_ROT_LAT]
 
 
@@ -542,9 +539,7 @@ class ContactSensor(LeafSystem):
 
     def flags(self, x) -> np.ndarray:
         """[left, right] contact flags for plant state ``x``."""
-        if self._chain is None:
-            return (self.sphere_heights(x) < self.radius).any(axis=1).astype(float)
-        return foot_contact_flags(np.asarray(x, float), *self._chain, self._points, self._ground, self.radius)
+        return contact_flags_of(self.sphere_heights(x), self.radius)
 
     def _CalcContact(self, context, output):
         output.SetFromVector(self.flags(self.state_port.Eval(context)))

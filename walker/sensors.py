@@ -242,24 +242,26 @@ def vestibular_kernel(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB, R_MW):
     R, p, v, w = chain_kinematics(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB)
     R_MT = np.empty((3, 3))
     _mat3(R_MW, R[0], R_MT)
-    return raw_sensors(_vec3(R_MW, p[0]), _vec3(R_MW, v), _vec3(R_MW, w), R_MT, _vec3(R_MW, p[2]), _vec3(R_MW, p[6]),
-                       _vec3(R_MW, p[4]), _vec3(R_MW, p[8]))
+    (hl, hr), (al, ar) = THIGH_ROWS, FOOT_ROWS
+    return raw_sensors(_vec3(R_MW, p[0]), _vec3(R_MW, v), _vec3(R_MW, w), R_MT, _vec3(R_MW, p[hl]), _vec3(R_MW, p[hr]),
+                       _vec3(R_MW, p[al]), _vec3(R_MW, p[ar]))
 
 
 @njit(cache=True)
 def foot_sphere_heights(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB, points, ground):
     """:func:`sphere_heights_kernel` of plant state ``x`` (compiled kinematics)."""
     R, p, _, _ = chain_kinematics(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB)
-    return sphere_heights_kernel(R[4], p[4], R[8], p[8], points, ground)
+    al, ar = FOOT_ROWS
+    return sphere_heights_kernel(R[al], p[al], R[ar], p[ar], points, ground)
 
 
 @njit(cache=True)
-def foot_contact_flags(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB, points, ground, radius):
-    """[left, right] ∈ {0, 1}: any sphere centre of the foot lower than ``radius`` (§2.7)."""
-    h = foot_sphere_heights(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB, points, ground)
+def contact_flags_of(heights, radius):
+    """[left, right] ∈ {0, 1} from the 2×4 sphere-centre heights: any sphere centre of the foot
+    lower than ``radius`` (§2.7)."""
     out = np.zeros(2)
     for i in range(2):
-        for k in range(h.shape[1]):
-            if h[i, k] < radius:
+        for k in range(heights.shape[1]):
+            if heights[i, k] < radius:
                 out[i] = 1.0
     return out
