@@ -89,20 +89,12 @@ def fixed_trunk(sim_time: float) -> float:
 
 
 def walking(sim_time: float, contact_solver: str = "tamsi") -> float:
-    from pydrake.systems.analysis import Simulator
-
-    from walker.diagrams import build_walker
     from walker.experiments import walking as W
     from walker.scenario import load_scenario
 
-    # the default parameter set of `walker walk`
-    overrides = [f"{k}={v}" for k, v in W.load_params_file(W.DEFAULT_PARAM_SET).items()]
-    scn = load_scenario(W.WalkScenario, None, overrides)
-    wd = build_walker(contact_solver=contact_solver, params=W.params_vector(scn.params), step_duration=scn.step_duration_s,
-                      double_support=scn.double_support_s)
-    sim = Simulator(wd.diagram)
-    wd.initialize(sim.get_mutable_context())
-    sim.Initialize()
+    # the default scenario and parameter set of `walker walk`
+    overrides = [f"{k}={v}" for k, v in W.load_params_file(W.DEFAULT_PARAM_SET).items()] + [f"contact_solver={contact_solver}"]
+    _, sim = W.make_simulator(load_scenario(W.WalkScenario, None, overrides))
     sim.AdvanceTo(0.05)
     t0 = time.perf_counter()
     sim.AdvanceTo(0.05 + sim_time)

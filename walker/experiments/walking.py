@@ -147,11 +147,10 @@ def load_params_file(path) -> dict:
     data = yaml.safe_load(Path(path).read_text()) or {}
     if not isinstance(data, dict):
         raise ScenarioError(f"{path}: expected a mapping of parameter names")
-    params = data.get("params", data if "params" not in data else {})
-    if "params" in data:
-        extra = {k: data[k] for k in CONTROLLER_FIELDS if k in data}
-    else:
-        extra = {k: params.pop(k) for k in CONTROLLER_FIELDS if k in params}
+    nested = "params" in data  # a scenario-like file, else a flat mapping of names
+    params = dict(data["params"] if nested else data)
+    source = data if nested else params  # where the controller fields sit
+    extra = {k: source.pop(k) for k in CONTROLLER_FIELDS if k in source}
     unknown = sorted(set(params) - set(_PNAMES))
     if unknown:
         raise ScenarioError(f"{path}: unknown parameter(s) {', '.join(unknown)}; known: {', '.join(_PNAMES)} "
@@ -160,6 +159,24 @@ def load_params_file(path) -> dict:
 
 
 # ------------------------------------------------------------------------ simulation
+def make_simulator(scn: WalkScenario):
+    """``(WalkerDiagram, Simulator)`` of ``scn``, built and initialised (every scenario field that
+    shapes the diagram or its initial state is applied here, for :func:`simulate_walk` and the
+    benchmark alike)."""
+    from pydrake.systems.analysis import Simulator
+
+    from ..diagrams import build_walker
+
+    wd = build_walker(period=scn.period_s, contact_solver=scn.contact_solver, muscle_substeps=scn.muscle_substeps or None,
+                      force_distribution=scn.force_distribution, params=params_vector(scn.params), log_period=scn.log_period_s,
+                      state_estimate_start=scn.state_estimate_start, step_duration=scn.step_duration_s,
+                      double_support=scn.double_support_s)
+    sim = Simulator(wd.diagram)
+    wd.initialize(sim.get_mutable_context(), reflex_filters=scn.reflex_filters, forward_speed=scn.initial_speed_m_s)
+    sim.Initialize()
+    return wd, sim
+
+
 #: half the side of the spec's 400 × 400 m ground brick (MODEL_SPEC §2.1) [m]
 GROUND_HALF_EXTENT_M = 0.5 * float(min(raw()["contact"]["ground_brick_m"][0], raw()["contact"]["ground_brick_m"][2]))
 #: a walk stops (without a fall) when the trunk comes this close to the ground's edge [m]
@@ -179,18 +196,8 @@ def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> dict
     ``body_sensors``, ``target``, ``desired_acceleration``) and ``wall_s``.
     A simulation error (NaN) ends the run as a fall with its message.
     """
-    from pydrake.systems.analysis import Simulator
-
-    from ..diagrams import build_walker
-
-    wd = build_walker(period=scn.period_s, contact_solver=scn.contact_solver, muscle_substeps=scn.muscle_substeps or None,
-                      force_distribution=scn.force_distribution, params=params_vector(scn.params), log_period=scn.log_period_s,
-                      state_estimate_start=scn.state_estimate_start, step_duration=scn.step_duration_s,
-                      double_support=scn.double_support_s)
-    sim = Simulator(wd.diagram)
+    wd, sim = make_simulator(scn)
     ctx = sim.get_mutable_context()
-    wd.initialize(ctx, reflex_filters=scn.reflex_filters, forward_speed=scn.initial_speed_m_s)
-    sim.Initialize()
     pc = wd.plant.GetMyContextFromRoot(ctx)
     p0 = wd.body.trunk_position(pc)
     last = {"p": p0}
