@@ -291,8 +291,8 @@ def _push_row(x, row):
 @njit(cache=True)
 def _sensory_row(F, l_ce, body, first, inv_lopt, lat_sign):
     """This leg's buffer row from the raw 22-/13-vectors (§4.1 signs applied)."""
-    n = 11
-    row = np.empty(2 * n + 4)
+    n = N_MUSCLES_LEG
+    row = np.empty(ROW_SIZE)
     for i in range(n):
         row[i] = F[first + i]
         row[n + i] = l_ce[first + i] * inv_lopt[i]
@@ -307,7 +307,7 @@ def _sensory_row(F, l_ce, body, first, inv_lopt, lat_sign):
 def _push_sensors(x, F, l_ce, body, first, inv_lopt, lat_sign, empty):
     """Next ring-buffer state: ``x`` with this period's row appended (zeros if ``empty``)."""
     out = x.copy()
-    _push_row(out, np.zeros(2 * 11 + 4) if empty else _sensory_row(F, l_ce, body, first, inv_lopt, lat_sign))
+    _push_row(out, np.zeros(ROW_SIZE) if empty else _sensory_row(F, l_ce, body, first, inv_lopt, lat_sign))
     return out
 
 
@@ -316,8 +316,8 @@ def _delayed_signals(x, backs):
     """The nine delayed signals (§4.1) from the ring buffer ``x``; ``backs`` = look-back rows
     of the [short, mid, long, trunk] classes. Returns ``(F_short, F_mid, F_long, l_mid,
     l_long, [θ, ω, θ_lat, ω_lat])``."""
-    n = 11
-    w = 2 * n + 4
+    n = N_MUSCLES_LEG
+    w = ROW_SIZE
     depth = (x.shape[0] - 1) // w
     newest = (int(x[0]) - 1) % depth
 
