@@ -86,10 +86,41 @@ def test_model_world_rotation():
 # --------------------------------------------------------------------------------------
 # SDF, names, no actuators
 # --------------------------------------------------------------------------------------
+def _sdf_tokens(text: str):
+    """(tag path, attributes, whitespace-separated text tokens) of every element, in document order."""
+    import xml.etree.ElementTree as ET
+
+    out = []
+
+    def walk(el, path):
+        p = f"{path}/{el.tag}"
+        out.append((p, dict(el.attrib), (el.text or "").split()))
+        for child in el:
+            walk(child, p)
+
+    walk(ET.fromstring(text), "")
+    return out
+
+
 def test_committed_sdf_is_current():
-    assert sdf_gen.DEFAULT_SDF_PATH.read_text() == sdf_gen.walker_sdf(), (
-        "sdf/walker.sdf is stale: run `python -m walker.sdf_gen`"
-    )
+    """The committed SDF equals a fresh ``walker_sdf()`` element by element; numbers to 1e-12.
+
+    Numbers are compared with a tolerance, not as text: another CPU or numpy build turns an
+    exact 0 into 1e-21 (seen on a fresh clone on another machine).
+    """
+    committed = _sdf_tokens(sdf_gen.DEFAULT_SDF_PATH.read_text())
+    fresh = _sdf_tokens(sdf_gen.walker_sdf())
+    stale = "sdf/walker.sdf is stale: run `python -m walker.sdf_gen`"
+    assert [(p, a) for p, a, _ in committed] == [(p, a) for p, a, _ in fresh], stale
+    for (path, _, a), (_, _, b) in zip(committed, fresh):
+        assert len(a) == len(b), f"{stale} ({path}: {a} vs {b})"
+        for x, y in zip(a, b):
+            try:
+                fx, fy = float(x), float(y)
+            except ValueError:
+                assert x == y, f"{stale} ({path}: {x!r} vs {y!r})"
+            else:
+                assert abs(fx - fy) <= 1e-12 * max(1.0, abs(fx), abs(fy)), f"{stale} ({path}: {x} vs {y})"
 
 
 def test_names_and_no_actuators(floating):
