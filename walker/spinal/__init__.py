@@ -1,0 +1,1 @@
+"""Spinal layer (MODEL_SPEC §5): stretch reflexes, stance reflexes, leg selection."""

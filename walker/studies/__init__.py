@@ -1,0 +1,1 @@
+"""Studies: the experiments of the paper (reaching, walking), their analysis and outputs."""

@@ -1,0 +1,1 @@
+"""Supraspinal layer (MODEL_SPEC §6): state machine, balance, planner, internal model, schedules."""

@@ -1,0 +1,1 @@
+"""Parameter tuning (CMA-ES): search space, evaluation backends, the run loop, objectives, CLI."""
