@@ -41,8 +41,8 @@ def bare_plant(sim_time: float, period: float = 1e-3) -> float:
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import AffineSystem
 
-    from walker.body import add_body
-    from walker.params import initial_joint_angles
+    from walker.body.plant import add_body
+    from walker.model.params import initial_joint_angles
 
     b = DiagramBuilder()
     body = add_body(b, time_step=period, fixed_trunk=True, ground=False)
@@ -74,7 +74,7 @@ def fixed_trunk(sim_time: float) -> float:
     from pydrake.systems.analysis import Simulator
 
     from walker.diagrams import build_fixed_trunk
-    from walker.experiments.reaching import ReachScenario, center_out_movements, make_schedule
+    from walker.studies.reaching import ReachScenario, center_out_movements, make_schedule
 
     scn = ReachScenario()
     mv = center_out_movements(scn)
@@ -89,8 +89,8 @@ def fixed_trunk(sim_time: float) -> float:
 
 
 def walking(sim_time: float, contact_solver: str = "tamsi") -> float:
-    from walker.experiments import walking as W
-    from walker.scenario import load_scenario
+    from walker.studies import walking as W
+    from walker.model.scenario import load_scenario
 
     # the default scenario and parameter set of `walker walk`
     overrides = [f"{k}={v}" for k, v in W.load_params_file(W.DEFAULT_PARAM_SET).items()] + [f"contact_solver={contact_solver}"]
@@ -107,7 +107,7 @@ def bare_walking_plant(sim_time: float, contact_solver: str = "tamsi", period: f
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from walker.body import add_body
+    from walker.body.plant import add_body
 
     b = DiagramBuilder()
     body = add_body(b, time_step=period, contact_approximation=contact_solver)

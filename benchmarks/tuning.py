@@ -1,7 +1,7 @@
 """Tuning throughput: evaluations per hour with 1 and 2 local worker processes.
 
 The same candidates (one CMA-ES generation of ``--candidates`` points drawn with a fixed
-seed around the base scenario) are evaluated by :class:`walker.tuning.ProcessBackend`
+seed around the base scenario) are evaluated by :class:`walker.tuning.run.ProcessBackend`
 with 1 and then 2 workers, exactly as ``walker tune`` evaluates them (scenario → YAML →
 spawned worker → diagram built there → simulation → cost)::
 
@@ -31,8 +31,8 @@ sys.path.insert(0, str(ROOT))
 
 def candidates(objective, base, n: int, seed: int):
     """``n`` scenarios (YAML) of the first CMA-ES generation of ``walker tune`` with ``seed``."""
-    from walker.scenario import dump_scenario
-    from walker.tuning import ParameterSpace, _Setup, _new_state
+    from walker.model.scenario import dump_scenario
+    from walker.tuning.run import ParameterSpace, _Setup, _new_state
 
     space = ParameterSpace.resolve(objective, base)
     state = _new_state(_Setup(objective, space, n, objective.default_sigma, seed))
@@ -41,7 +41,7 @@ def candidates(objective, base, n: int, seed: int):
 
 
 def measure(objective, scenarios, workers: int, timeout: float) -> dict:
-    from walker.tuning import ProcessBackend, Task
+    from walker.tuning.run import ProcessBackend, Task
 
     backend = ProcessBackend(workers, timeout=timeout)
     t0 = time.perf_counter()
@@ -73,8 +73,8 @@ def main(argv=None) -> int:
     ap.add_argument("--timeout", type=float, default=600.0)
     args = ap.parse_args(argv)
 
-    from walker.objectives import get_objective
-    from walker.scenario import load_scenario
+    from walker.tuning.objectives import get_objective
+    from walker.model.scenario import load_scenario
 
     obj = get_objective(args.objective)
     base = load_scenario(obj.schema, None, list(obj.default_overrides) + args.set)

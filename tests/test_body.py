@@ -10,8 +10,8 @@ from pydrake.multibody.tree import JacobianWrtVariable, RotationalInertia, Spati
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from walker import sdf_gen
-from walker.body import (
+from walker.body import sdf_gen
+from walker.body.plant import (
     NEUTRAL_JOINT_ANGLES,
     R_WM,
     TRUNK_INERTIA_BODY,
@@ -23,8 +23,8 @@ from walker.body import (
     model_to_world,
     world_to_model,
 )
-from walker.params import JOINT_NAMES, LEGS, initial_joint_angles, joint_index, mat_file, raw
-from walker.sensors import body_frame_sensors, euler_xyz_intrinsic, heading_frame
+from walker.model.params import JOINT_NAMES, LEGS, initial_joint_angles, joint_index, mat_file, raw
+from walker.sensors.vestibular import body_frame_sensors, euler_xyz_intrinsic, heading_frame
 
 BODY = raw()["body"]
 IC = raw()["initial_conditions"]["trunk"]
@@ -110,7 +110,7 @@ def test_committed_sdf_is_current():
     """
     committed = _sdf_tokens(sdf_gen.DEFAULT_SDF_PATH.read_text())
     fresh = _sdf_tokens(sdf_gen.walker_sdf())
-    stale = "sdf/walker.sdf is stale: run `python -m walker.sdf_gen`"
+    stale = "sdf/walker.sdf is stale: run `python -m walker.body.sdf_gen`"
     assert [(p, a) for p, a, _ in committed] == [(p, a) for p, a, _ in fresh], stale
     for (path, _, a), (_, _, b) in zip(committed, fresh):
         assert len(a) == len(b), f"{stale} ({path}: {a} vs {b})"

@@ -5,10 +5,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from walker.filters import filtered_derivative, low_pass_filter, lowpass_coefficient, transport_delay
-from walker.params import N_MUSCLES, muscle_constants
-from walker.spinal import S_SW_MAX, S_SW_MIN, StretchReflex
-from walker.supraspinal import inverse_muscle
+from walker.sensors.filters import filtered_derivative, low_pass_filter, lowpass_coefficient, transport_delay
+from walker.model.params import N_MUSCLES, muscle_constants
+from walker.spinal.stretch_reflex import S_SW_MAX, S_SW_MIN, StretchReflex
+from walker.supraspinal.internal_model import inverse_muscle
 
 
 def _simulate(system, u, t_end, h):

@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from walker import minjerk
-from walker.body import R_WM, make_controller_plant
-from walker.muscles import moment_arm_matrix
-from walker.params import N_MUSCLES, initial_joint_angles, muscle_constants, raw
-from walker.supraspinal import (
+from walker.supraspinal import minjerk
+from walker.body.plant import R_WM, make_controller_plant
+from walker.muscles.mtu import moment_arm_matrix
+from walker.model.params import N_MUSCLES, initial_joint_angles, muscle_constants, raw
+from walker.supraspinal.internal_model import (
     FL_FV_FLOOR, ForceDistribution, InverseDynamics, InverseMuscleModel, distribute_forces, distribute_forces_nnls,
 )
 

@@ -1,4 +1,4 @@
-"""Tests of walker.muscles: kernels against closed forms and the spec's recorded values,
+"""Tests of walker.muscles.mtu: kernels against closed forms and the spec's recorded values,
 the discrete integrator against a tight-tolerance reference, the Drake blocks against the
 kernels (MODEL_SPEC §2.9, §3)."""
 from __future__ import annotations
@@ -8,8 +8,8 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from walker import muscles as m
-from walker import params
+from walker.model import params
+from walker.muscles import mtu as m
 
 MC = params.muscle_constants()
 SHARED = params.raw()["muscles"]["shared"]

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from walker import minjerk
-from walker.params import N_JOINTS
-from walker.supraspinal import ACCEL_LIMIT, MinimumJerkPlanner
+from walker.supraspinal import minjerk
+from walker.model.params import N_JOINTS
+from walker.supraspinal.planner import ACCEL_LIMIT, MinimumJerkPlanner
 
 
 def test_quintic_meets_all_six_boundary_conditions():

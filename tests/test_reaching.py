@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
 
-from walker import analysis
-from walker.body import add_body
+from walker.body.plant import add_body
 from walker.diagrams import build_fixed_trunk, write_diagrams
-from walker.experiments import reaching as R
-from walker.kinematics import ankle_position, ankle_positions, leg_ik
-from walker.params import N_JOINTS, initial_joint_angles
-from walker.scenario import ScenarioError, load_scenario
+from walker.body.kinematics import ankle_position, ankle_positions, leg_ik
+from walker.model.params import N_JOINTS, initial_joint_angles
+from walker.model.scenario import ScenarioError, load_scenario
+from walker.studies import analysis
+from walker.studies import reaching as R
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -58,7 +58,7 @@ def test_centre_out_targets_span_the_papers_path_lengths():
 
 
 def test_nrmse_definition_reproduces_the_papers_numbers_from_the_authors_own_outputs():
-    """The nRMSE of walker.analysis, applied to the authors' fixed-trunk runs, gives the paper's values."""
+    """The nRMSE of walker.studies.analysis, applied to the authors' fixed-trunk runs, gives the paper's values."""
     co = R.authors_metrics("center-out")
     assert co["ankle_path_nrmse"] == pytest.approx(R.PAPER["center-out"]["ankle_path_nrmse"], rel=0.1)
     sin = R.authors_metrics("sinusoid")["nrmse"]
@@ -69,7 +69,7 @@ def test_nrmse_definition_reproduces_the_papers_numbers_from_the_authors_own_out
 def test_random_targets_respect_range_and_slack_length():
     scn = load_scenario(R.ReachScenario, None, ["random.range_source=soft_limits"])
     tg = R.random_targets(scn, 200, np.random.default_rng(0))
-    from walker.params import joint_limits
+    from walker.model.params import joint_limits
 
     jl = joint_limits()
     lo = jl.q_min[:4] + 0.15 * jl.range_of_motion[:4]
@@ -185,7 +185,7 @@ def test_cli_writes_every_output_of_a_short_study(tmp_path):
 
 def test_replay_html_contains_the_body_geometry(tmp_path):
     """The Meshcat replay carries the walker's visual geometry (25 illustration shapes), not an empty scene."""
-    from walker.animation import write_replay
+    from walker.studies.animation import write_replay
 
     t = np.linspace(0.0, 0.2, 21)
     q = np.tile(initial_joint_angles(), (len(t), 1))

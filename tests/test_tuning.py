@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from walker import cli
-from walker.objectives import (C0, MARKERS, QUADRATIC_OPTIMUM, QuadraticObjective, QuadraticScenario, ReachObjective,
+from walker.tuning.objectives import (C0, MARKERS, QUADRATIC_OPTIMUM, QuadraticObjective, QuadraticScenario, ReachObjective,
                                WalkingObjective, WalkingCost, d_steady, mean_stride, paper_cost)
-from walker.scenario import load_scenario
-from walker.tuning import ParameterSpace, TuningError, read_evaluations, tune
+from walker.model.scenario import load_scenario
+from walker.tuning.run import ParameterSpace, TuningError, read_evaluations, tune
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -83,7 +83,7 @@ def test_walking_objective_cost_of_a_simulate_walk_result():
     with pytest.raises(KeyError, match="duration_s"):
         obj.cost_of(steady)
     # tracking: a model that walks exactly the human mean stride has zero error
-    from walker.objectives import human_reference_stride
+    from walker.studies.gait_analysis import human_reference_stride
 
     ref = human_reference_stride()
     t = np.arange(0, 4.0, 0.001)
@@ -104,8 +104,8 @@ def test_walking_objective_cost_of_a_simulate_walk_result():
 def test_gait_term_and_several_starts(monkeypatch):
     """gait: z-scores of cadence and stance fraction against the human means and SDs
     (114.7 ± 5.6 steps/min, 0.603 ± 0.011); several starts: mean cost, fell if any fell."""
-    from walker.experiments import walking as W
-    from walker.objectives import GAIT_MISSING_Z, EvalResult, combine_starts
+    from walker.studies import walking as W
+    from walker.tuning.objectives import GAIT_MISSING_Z, EvalResult, combine_starts
 
     v = np.zeros((7, 3))
     steady = {"fell": False, "fall_time_s": None, "distance_m": 24.0, "markers_at_left_heel_strikes": _walk(10, v),
@@ -351,7 +351,7 @@ def test_cli_errors_name_the_parameter_and_the_allowed_range(tmp_path, capsys, a
 
 def test_cli_list_and_dask_error_without_scheduler(tmp_path, capsys, monkeypatch):
     pytest.importorskip("distributed")
-    monkeypatch.setattr("walker.tuning.DASK_CONNECT_TIMEOUT_S", 0.5)
+    monkeypatch.setattr("walker.tuning.run.DASK_CONNECT_TIMEOUT_S", 0.5)
     assert cli.main(["tune", "--objective", "quadratic", "--list"]) == 0
     out = capsys.readouterr().out
     assert "x.a" in out and "[-5, 5]" in out and "groups:" in out

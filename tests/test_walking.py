@@ -4,17 +4,19 @@ import json
 import numpy as np
 import pytest
 
-from walker.experiments import walking as W
-from walker.scenario import ScenarioError, load_scenario
+from walker.model.params import PARAM_GROUPS, ControllerParams, params_vector
+from walker.model.scenario import ScenarioError, load_scenario
+from walker.studies import gait_analysis as G
+from walker.studies import walking as W
 
 
 def test_controller_params_default_to_the_authors_53_values():
-    p = W.ControllerParams()
-    v = W.params_vector(p)
+    p = ControllerParams()
+    v = params_vector(p)
     assert v.shape == (53,)
     assert v[40] == pytest.approx(-0.127747894780279)  # p41 theta0
     assert v[50] == pytest.approx(2.0394)  # p51 swk early
-    assert sum(len(g) for g in W.PARAM_GROUPS.values()) == 53
+    assert sum(len(g) for g in PARAM_GROUPS.values()) == 53
 
 
 def test_scenario_rejects_bad_periods_and_unknown_parameters(tmp_path):
@@ -35,11 +37,11 @@ def test_scenario_rejects_bad_periods_and_unknown_parameters(tmp_path):
 
 def test_heel_strikes_and_clinical_angles_on_scripted_signals():
     flag = np.array([0, 0, 1, 1, 1, 0, 0, 1, 1, 0, 1])
-    np.testing.assert_array_equal(W.heel_strikes(flag), [2, 7, 10])
+    np.testing.assert_array_equal(G.heel_strikes(flag), [2, 7, 10])
     # a touch-down bounce (off for one sample) is not a new strike when 2 samples of swing are required
-    np.testing.assert_array_equal(W.heel_strikes(flag, min_off_samples=2), [2, 7])
+    np.testing.assert_array_equal(G.heel_strikes(flag, min_off_samples=2), [2, 7])
     q = np.tile([np.pi - 0.5, 0.1, np.pi - 1.0, np.pi / 2 + 0.2] * 2, (3, 1))
-    a = W.clinical_angles(q, "left")
+    a = G.clinical_angles(q, "left")
     assert a["hip_flexion"][0] == pytest.approx(np.degrees(0.5))
     assert a["hip_adduction"][0] == pytest.approx(-np.degrees(0.1))  # hip roll is abduction-positive
     assert a["knee_flexion"][0] == pytest.approx(np.degrees(1.0))
@@ -48,7 +50,7 @@ def test_heel_strikes_and_clinical_angles_on_scripted_signals():
 
 def test_human_reference_matches_the_published_landmarks():
     """shared/reference/gait/README: ~28° hip flexion at heel strike, peak swing knee flexion ~58° near 72 %."""
-    h = W.human_reference()
+    h = G.human_reference()
     assert h["hip_flexion"][0] == pytest.approx(28, abs=3)
     k = int(np.argmax(h["knee_flexion"]))
     assert 65 <= k <= 78 and h["knee_flexion"][k] == pytest.approx(58, abs=5)
@@ -69,7 +71,7 @@ def test_short_walk_keeps_the_trunk_up_and_alternates_steps(short_walk):
     iq = res["body"].trunk.floating_positions_start()
     height = x[:, iq + 6]  # Drake z = model y
     assert height.min() > 1.25  # trunk COM starts at 1.325 m
-    left, right = (W.heel_strike_indices(res["contact"][:, k], res["log_period_s"]) for k in (0, 1))
+    left, right = (G.heel_strike_indices(res["contact"][:, k], res["log_period_s"]) for k in (0, 1))
     events = sorted([(i, "L") for i in left] + [(i, "R") for i in right])
     # after the initial right-foot settling, strikes alternate
     legs = [leg for _, leg in events if res["t"][_] > 0.3]
@@ -91,7 +93,7 @@ def test_walk_cli_writes_summary_and_gait_cycle(tmp_path):
     rc = main(["walk", "--duration", "2.5", "--out", str(tmp_path), "--no-replay", "--set", "steady_after_s=0.3"])
     # the default parameter set is the Drake re-tune, StepDur included
     default = W.load_params_file(W.DEFAULT_PARAM_SET)
-    assert yaml_params(tmp_path)["theta0"] == default["params.theta0"] != W.ControllerParams().theta0
+    assert yaml_params(tmp_path)["theta0"] == default["params.theta0"] != ControllerParams().theta0
     import yaml
 
     assert yaml.safe_load((tmp_path / "scenario.yaml").read_text())["step_duration_s"] == default["step_duration_s"]

@@ -12,19 +12,15 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from walker.body import add_body
-from walker.gait import (
-    BalanceControl,
-    ContactSensor,
-    GaitStateMachine,
-    Vestibular,
-    add_vestibular,
-    balance_filter_inputs,
-)
-from walker.params import MUSCLES, N_MUSCLES, initial_joint_angles, mat_file, muscle_constants, raw, reflex_parameters
-from walker.stance import (
+from walker.body.plant import add_body
+from walker.sensors.contact import ContactSensor
+from walker.sensors.vestibular import Vestibular, add_vestibular
+from walker.spinal.leg_selector import LegSelector
+from walker.supraspinal.balance import BalanceControl, balance_filter_inputs
+from walker.supraspinal.state_machine import GaitStateMachine
+from walker.model.params import MUSCLES, N_MUSCLES, initial_joint_angles, mat_file, muscle_constants, raw, reflex_parameters
+from walker.spinal.stance_reflexes import (
     MODULES,
-    LegSelector,
     StanceReflexes,
     add_stance_reflexes,
     stance_delay_steps,
@@ -612,10 +608,10 @@ def test_contact_sensor_flags_from_sphere_heights(walker_sensors):
 
 
 def test_compiled_kinematics_equal_drakes_on_random_states(walker_sensors):
-    """The vestibular and contact blocks use walker.sensors.chain_kinematics instead of a
+    """The vestibular and contact blocks use walker.body.kinematics.chain_kinematics instead of a
     private plant context: same poses as Drake (to rounding), for random states including a
     non-unit quaternion (Drake normalises it; so must the kernel)."""
-    from walker.sensors import chain_kinematics
+    from walker.body.kinematics import chain_kinematics
 
     body, diagram, ctx, pc, vest, _, contact = walker_sensors
     c = body.chain_constants()

@@ -5,6 +5,9 @@
     walker reach {center-out,sinusoid,random} [--out DIR] [--scenario FILE] [--set key=value ...]
     walker diagram [--out DIR]
     walker tune [--objective NAME] [--params NAME ...] [--workers W | --scheduler ADDRESS] [--out DIR] [--resume] ...
+
+Each command imports its study when it runs (the lazy imports below): a command loads and
+compiles only what it needs, and ``walker --help`` answers quickly.
 """
 from __future__ import annotations
 
@@ -15,8 +18,8 @@ from pathlib import Path
 
 
 def _reach(args) -> int:
-    from .experiments.reaching import ReachScenario, run_study
-    from .scenario import ScenarioError, load_scenario
+    from .model.scenario import ScenarioError, load_scenario
+    from .studies.reaching import ReachScenario, run_study
 
     overrides = [f"study={args.study}"] + list(args.set or [])
     try:
@@ -32,8 +35,9 @@ def _reach(args) -> int:
 
 
 def _walk(args) -> int:
-    from .experiments.walking import WalkScenario, load_params_file, run_walk
-    from .scenario import ScenarioError, load_scenario
+    from .model.scenario import ScenarioError, load_scenario
+    from .studies.reporting import jsonable
+    from .studies.walking import WalkScenario, load_params_file, run_walk
 
     overrides = []
     try:
@@ -50,8 +54,6 @@ def _walk(args) -> int:
     keys = ("fell", "fall_time_s", "fall_reason", "stop_reason", "duration_s", "distance_m", "speed_m_s", "cadence_steps_per_min",
             "step_length_m", "step_width_m", "stance_fraction", "double_support_fraction", "n_steps", "joint_rmse_normalized", "paper",
             "human_range")
-    from .reporting import jsonable
-
     print(json.dumps(jsonable({k: s[k] for k in keys}), indent=2))
     print(f"wrote {out}/", file=sys.stderr)
     return 0
@@ -79,7 +81,7 @@ def main(argv=None) -> int:
     w.add_argument("--duration", type=float, help="simulated seconds (default 20)")
     w.add_argument("--out", help="output folder (default runs/walk)")
     w.add_argument("--params", default="drake",
-                   help="controller parameters: 'drake' (default: the Drake re-tune of walker/data/params_drake.yaml, "
+                   help="controller parameters: 'drake' (default: the Drake re-tune of walker/model/data/params_drake.yaml, "
                         "with a double-support window), 'drake-no-ds' (as-built double support), 'authors' (the "
                         "published 53 values), 'drake-cmaes', 'drake-theta0' (first re-tunes), or a YAML file "
                         "(a best.yaml of walker tune, or a name: value mapping)")
@@ -90,7 +92,7 @@ def main(argv=None) -> int:
     d = sub.add_parser("diagram", help="regenerate diagrams/ (Graphviz .dot and .svg of each diagram)")
     d.add_argument("--out", default="diagrams")
     d.set_defaults(func=_diagram)
-    from .tuning import add_parser as add_tune_parser  # CMA-ES tuning: walker/tuning.py
+    from .tuning.run import add_parser as add_tune_parser  # CMA-ES tuning: walker/tuning/
 
     add_tune_parser(sub)
     args = ap.parse_args(argv)

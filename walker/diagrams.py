@@ -16,18 +16,30 @@ Signal flow (MODEL_SPEC §1.2, fixed-trunk subset)::
 """
 from __future__ import annotations
 
+import shutil
+import subprocess
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+from pydrake.math import RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, Demultiplexer, LogVectorOutput, MatrixGain
 
-from . import body as body_mod
-from .filters import low_pass_filter
-from .muscles import SIGNALS, MuscleBank, MuscleTorques, MusculoskeletalGeometry, mtu_lengths
-from .params import N_JOINTS, N_MUSCLES, raw
-from .spinal import StretchReflex
-from .supraspinal import ForceDistribution, InverseDynamics, InverseMuscleModel, MinimumJerkPlanner
+from .body import plant as body_mod
+from .model.params import N_JOINTS, N_MUSCLES, initial_joint_angles, mat_file, raw
+from .muscles.mtu import SIGNALS, MuscleBank, MuscleTorques, MusculoskeletalGeometry, mtu_lengths
+from .sensors.contact import ContactSensor
+from .sensors.filters import low_pass_filter
+from .sensors.vestibular import add_vestibular
+from .spinal.leg_selector import LegSelector
+from .spinal.stance_reflexes import add_stance_reflexes
+from .spinal.stretch_reflex import StretchReflex
+from .supraspinal.balance import BalanceControl
+from .supraspinal.internal_model import ForceDistribution, InverseDynamics, InverseMuscleModel
+from .supraspinal.planner import MinimumJerkPlanner
+from .supraspinal.schedule import MovementSchedule
+from .supraspinal.state_machine import STEP_DURATION, GaitStateMachine
 
 #: LPF time constant of the internal model's state estimate [s] (§1.3 q_delayed, §8 item 1)
 STATE_ESTIMATE_TAU = float(raw()["control"]["first_order_filters"]["q_delayed"]["tau"])
@@ -81,7 +93,7 @@ class _Core:
     geometry: object
     muscles: object
     #: C++ demultiplexed geometry and muscle signals: ``mtu_length``, ``mtu_velocity``,
-    #: ``moment_arms`` and :data:`walker.muscles.SIGNALS` -> output port
+    #: ``moment_arms`` and :data:`walker.muscles.mtu.SIGNALS` -> output port
     signals: dict
     torques: object
     planner: object
@@ -172,7 +184,7 @@ def build_fixed_trunk(schedule, *, period: float = 1e-3, trunk_height: float = 1
                       force_distribution: str = "as_built", log_period: float | None = None,
                       state_estimate_tau: float = STATE_ESTIMATE_TAU) -> FixedTrunkDiagram:
     """Fixed-trunk diagram driven by ``schedule``, a system with outputs ``target`` (24),
-    ``phase`` (2) and ``swing_mask`` (8) (see :class:`walker.experiments.reaching.MovementSchedule`).
+    ``phase`` (2) and ``swing_mask`` (8) (see :class:`walker.supraspinal.schedule.MovementSchedule`).
 
     ``period`` is the plant step and the period of every discrete block [s];
     ``state_estimate_tau`` the time constant of the internal model's state estimate
@@ -229,10 +241,6 @@ class WalkerDiagram:
         ``reflex_filters``: ``"as_built"`` starts the stretch-reflex LPF(u) at the recorded
         ``init_des_left/right`` (an older formula, §2.9), ``"settled"`` at u(0).
         """
-        from pydrake.math import RotationMatrix
-
-        from .params import initial_joint_angles, mat_file, raw
-
         ic = raw()["initial_conditions"]
         tr = ic["trunk"]
         q0 = initial_joint_angles()
@@ -272,17 +280,13 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_
         StanceReflexes, StretchReflex, left_stance ─► LegSelector ─► MuscleBank
 
     ``period``: plant and block period [s]; the stance-reflex delays are exact for the held
-    signals of this period (:func:`walker.stance.stance_delay_steps`).
+    signals of this period (:func:`walker.spinal.stance_reflexes.stance_delay_steps`).
     ``state_estimate_start``: ``"as_built"`` starts the internal model's q̂ at
     ``init_q_del`` with channels 7–8 (right knee, ankle) at 0 and q̂̇ = 0 (§2.9, §8 item 9),
     ``"settled"`` at q(0). ``step_duration``: the state machine's StepDur [s] (default 0.5 s,
-    as built; :class:`walker.gait.GaitStateMachine`). ``double_support`` [s]: how long after a
+    as built; :class:`walker.supraspinal.state_machine.GaitStateMachine`). ``double_support`` [s]: how long after a
     heel strike the trailing leg keeps its stance reflexes (0 as built).
     """
-    from .gait import STEP_DURATION, BalanceControl, ContactSensor, GaitStateMachine, add_vestibular
-    from .params import initial_joint_angles, mat_file
-    from .stance import LegSelector, add_stance_reflexes
-
     if contact_solver not in ("tamsi", "sap", "similar", "lagged"):
         raise ValueError(f"contact_solver must be one of tamsi, sap, similar, lagged; got {contact_solver!r}")
     if state_estimate_start == "as_built":
@@ -347,13 +351,6 @@ def write_diagrams(out_dir) -> list:
 
     The ``.svg`` needs Graphviz's ``dot`` (Debian package ``graphviz``).
     """
-    import shutil
-    import subprocess
-    from pathlib import Path
-
-    from .experiments.reaching import MovementSchedule
-    from .params import initial_joint_angles
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     q0 = initial_joint_angles()

@@ -16,8 +16,8 @@ import json
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from walker.experiments import walking as W
-from walker.scenario import load_scenario
+from walker.studies import walking as W
+from walker.model.scenario import load_scenario
 
 
 def walk(job):

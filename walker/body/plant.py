@@ -8,7 +8,7 @@ coordinates to Drake world coordinates (x forward, y left, z up); :func:`model_t
 and :func:`world_to_model` apply it. Every public helper here takes and returns MODEL
 coordinates, so the spec's formulas are used as written.
 
-Joint coordinates equal the Geyer angles (§2.3, see :mod:`walker.sdf_gen`), so an 8-vector
+Joint coordinates equal the Geyer angles (§2.3, see :mod:`walker.body.sdf_gen`), so an 8-vector
 of Geyer joint torques is copied, unchanged, into the plant's ``applied_generalized_force``
 (:meth:`Body.joint_torque_to_generalized_force`). The plant has no actuators.
 
@@ -46,7 +46,7 @@ from pydrake.multibody.tree import Frame, ModelInstanceIndex, RigidBody
 from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import MatrixGain
 
-from walker.params import (
+from ..model.params import (
     JOINTS,
     LEGS,
     N_JOINTS,
@@ -54,7 +54,7 @@ from walker.params import (
     joint_limits,
     raw,
 )
-from walker.sdf_gen import CONTACT_POINTS, contact_properties, trunk_spatial_inertia, walker_sdf
+from .sdf_gen import CONTACT_POINTS, contact_properties, trunk_spatial_inertia, walker_sdf
 
 #: Model world (y up) -> Drake world (z up): ``p_W = R_WM p_M`` (MODEL_SPEC §2.1).
 R_WM = RotationMatrix.MakeXRotation(np.pi / 2)
@@ -105,7 +105,7 @@ class BodyKinematics:
     """Model-frame kinematics of the walker (all MODEL coordinates, metres, m/s, rad/s).
 
     ``p_hip``, ``p_ankle``, ``p_foot_com`` are 2×3 (row 0 left, row 1 right);
-    ``p_contact`` is 2×4×3 (leg, point in :data:`walker.sdf_gen.CONTACT_POINTS` order).
+    ``p_contact`` is 2×4×3 (leg, point in :data:`walker.body.sdf_gen.CONTACT_POINTS` order).
     ``R_trunk`` is the trunk orientation ``R_MT``; ``w_trunk`` is expressed in model axes.
     """
 
@@ -266,7 +266,7 @@ class Body:
         )
 
     def chain_constants(self) -> tuple:
-        """The fixed joint geometry that :func:`walker.sensors.chain_kinematics` needs (floating
+        """The fixed joint geometry that :func:`walker.body.kinematics.chain_kinematics` needs (floating
         trunk only): ``(iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB)`` (see there), read
         from this plant so that the compiled kinematics equal Drake's."""
         if self.fixed_trunk:
@@ -313,7 +313,7 @@ def chain_constants(plant: MultibodyPlant, joints, trunk: RigidBody) -> tuple:
 def add_trunk_inertia(plant: MultibodyPlant, model_instance: ModelInstanceIndex) -> RigidBody:
     """Weld the trunk's mass/inertia (§2.2) to the (massless) SDF trunk link.
 
-    ``diag(4, 1, 2.5)`` kg m² is not a physically valid inertia (see :mod:`walker.sdf_gen`);
+    ``diag(4, 1, 2.5)`` kg m² is not a physically valid inertia (see :mod:`walker.body.sdf_gen`);
     Drake's dynamics accept it (the spatial inertia is positive definite) but its parser
     does not, hence this programmatic body with ``skip_validity_check``.
     """
@@ -386,7 +386,7 @@ def add_body(
         ground: add the ground brick (surface at model y = 0); default: not fixed_trunk.
         contact_approximation: Drake discrete contact approximation ("tamsi", "sap",
             "similar", "lagged"). SAP uses the relaxation time (exact spec damping), TAMSI
-            and similar/lagged the Hunt–Crossley dissipation (see :mod:`walker.sdf_gen`).
+            and similar/lagged the Hunt–Crossley dissipation (see :mod:`walker.body.sdf_gen`).
         stiction_tolerance: TAMSI's friction regularisation [m/s]; default the spec's
             critical velocity v_c = 0.01 m/s (§2.7).
 
@@ -445,7 +445,7 @@ def make_controller_plant(
 ) -> tuple[MultibodyPlant, Body]:
     """A separate floating-base plant for the internal model's inverse dynamics (§6.5).
 
-    Same SDF (:func:`walker.sdf_gen.walker_sdf`) and 8-joint index maps as :func:`add_body`;
+    Same SDF (:func:`walker.body.sdf_gen.walker_sdf`) and 8-joint index maps as :func:`add_body`;
     no scene graph, no ground, no contact; continuous by default. The feet are 1.25 kg as in
     ``model_14dof`` (the 1-g contact spheres exist only in the plant; ``fold_sphere_mass=True``
     gives exactly the simulated plant's inertias). Gravity is set (Drake −z); remember that
@@ -479,7 +479,7 @@ def joint_limit_torque(q8, qd8, limits: JointLimitConstants | None = None) -> np
     Args:
         q8: joint angles [rad], Geyer convention, 8-vector (or ``(..., 8)``).
         qd8: joint rates [rad/s].
-        limits: defaults to :func:`walker.params.joint_limits`.
+        limits: defaults to :func:`walker.model.params.joint_limits`.
     """
     lim = joint_limits() if limits is None else limits
     return _joint_limit_kernel(np.asarray(q8, dtype=float), np.asarray(qd8, dtype=float), lim.q_min, lim.q_max, lim.k, lim.w_max)

@@ -19,12 +19,12 @@ Geyer & Herr (2010) form -- in two layers:
   (``tau = R F``).
 
 Conventions (MODEL_SPEC, conventions paragraph): 22-vectors are ``[left HAB..TA, right
-HAB..TA]`` (:data:`walker.params.MUSCLE_NAMES`); 8-vectors of joints are ``[L hip_pitch,
-L hip_roll, L knee, L ankle, R ...]`` (:data:`walker.params.JOINT_NAMES`); angles are in
+HAB..TA]`` (:data:`walker.model.params.MUSCLE_NAMES`); 8-vectors of joints are ``[L hip_pitch,
+L hip_roll, L knee, L ankle, R ...]`` (:data:`walker.model.params.JOINT_NAMES`); angles are in
 the Geyer convention (MODEL_SPEC §2.3, hip roll abduction-positive on both legs), so both
 legs use the same formulas. SI units throughout.
 
-Every number comes from :mod:`walker.params`. The parameter arrays below are built once at
+Every number comes from :mod:`walker.model.params`. The parameter arrays below are built once at
 import and *frozen into the compiled kernels* (numba treats global arrays as compile-time
 constants). Because numba's on-disk cache does not notice a change of those globals, a
 checksum of the frozen values is compared with the current ones at import and the kernels
@@ -39,7 +39,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from walker import params as _params
+from ..model import params as _params
 
 __all__ = [
     "DEFAULT_SUBSTEPS",
@@ -528,7 +528,7 @@ _KERNELS = (
 )  # fmt: skip
 if _frozen_checksum() != _checksum(np.array(_ALL_PARAMETERS)):  # pragma: no cover
     # only after a parameter change: the cached machine code holds the old values
-    warnings.warn("walker.muscles: numba cache built with other parameters; recompiling")
+    warnings.warn("walker.muscles.mtu: numba cache built with other parameters; recompiling")
     for _kernel in _KERNELS:
         _kernel._cache.flush()
         _kernel.recompile()

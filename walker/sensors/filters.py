@@ -7,7 +7,7 @@ first-order blocks
 * ``DER_tau``  = s/(tau s + 1)      (filtered derivative),
 
 and, in the stance reflexes only, pure transport delays (the walking diagram holds those
-as a ring buffer inside :class:`walker.stance.DelayedStanceReflexes`; :func:`transport_delay`
+as a ring buffer inside :class:`walker.spinal.stance_reflexes.DelayedStanceReflexes`; :func:`transport_delay`
 is the general C++ block for other diagrams). Here every block is
 discrete with period ``h``. For an input held constant over each period (zero-order
 hold) the low-pass filter has the exact discrete form

@@ -1,12 +1,33 @@
-"""Sensor formulas of MODEL_SPEC §2.10 ("Vestibular System") as pure functions.
+"""The "Vestibular System" of MODEL_SPEC §2.10: formulas, compiled kernel and Drake blocks.
 
-All positions and velocities are in the MODEL world (y up, x forward, z right; §2.1),
-metres and m/s; angles in rad. The blocks that filter and delay these signals
-(Vestibular, Proprioception) build on these kernels.
+* pure functions of the §2.10 formulas (:func:`heading_frame`, :func:`com_to_ankle`,
+  :func:`trunk_pitch_roll`, :func:`euler_xyz_intrinsic`, :func:`body_frame_sensors`);
+* their compiled scalar form :func:`raw_sensors` and :func:`vestibular_kernel` (with the
+  compiled chain of :mod:`walker.body.kinematics`), what the block calls every period;
+* :class:`Vestibular` / :func:`add_vestibular` -- the block and its LPF_0.01 / DER_0.015
+  filter banks (exact discretisations of :mod:`walker.sensors.filters`).
+
+The vectors' slots are named once in :mod:`walker.sensors.layout`. All positions and
+velocities are in the MODEL world (y up, x forward, z right; §2.1), metres and m/s; angles
+in rad.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+from numba import njit
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import DiagramBuilder, LeafSystem, OutputPort, ValueProducer
+from pydrake.systems.primitives import MatrixGain, Multiplexer
+
+from ..body.kinematics import FOOT_ROWS, THIGH_ROWS, chain_kinematics, mat3_into, mat_vec
+from ..body.plant import R_WM, Body
+from ..model.params import LEGS, mat_file, raw
+from .filters import filtered_derivative, low_pass_filter
+from .layout import N_BODY, N_BODY_RAW, N_WORLD, TRUNK_ROT_LAT, TRUNK_ROT_SAG
+
+_FILTERS = raw()["control"]["first_order_filters"]
 
 _Y = np.array([0.0, 1.0, 0.0])
 
@@ -88,9 +109,6 @@ def body_frame_sensors(p_T, v_T, p_HL, p_HR, p_AL, p_AR) -> np.ndarray:
 # Compiled kernel (same formulas, scalar code): what the Vestibular block calls every period.
 # tests/test_walking_blocks.py checks it against the readable functions above.
 # ----------------------------------------------------------------------------------------
-from numba import njit  # noqa: E402
-
-
 @njit(cache=True)
 def raw_sensors(p_T, v_T, w_T, R_MT, p_HL, p_HR, p_AL, p_AR):
     """``[d_L(3), d_R(3), v_h(3), TrunkRot_sag, TrunkRot_lat, p_T(3), v_T(3), ω_T(3), EulerXYZ(3)]`` (23)."""
@@ -128,140 +146,189 @@ def raw_sensors(p_T, v_T, w_T, R_MT, p_HL, p_HR, p_AL, p_AR):
 
 
 @njit(cache=True)
-def sphere_heights_kernel(R_WF_left, p_WF_left, R_WF_right, p_WF_right, points, ground):
-    """2×4 sphere-centre heights (Drake world z = model y) of the foot points ``points`` (3×4, foot frame)."""
-    out = np.empty((2, 4))
-    for i in range(2):
-        R = R_WF_left if i == 0 else R_WF_right
-        p = p_WF_left if i == 0 else p_WF_right
-        for k in range(4):
-            out[i, k] = R[2, 0] * points[0, k] + R[2, 1] * points[1, k] + R[2, 2] * points[2, k] + p[2] - ground
-    return out
-
-
-# ----------------------------------------------------------------------------------------
-# Compiled forward kinematics of the floating walker (what Vestibular and ContactSensor read)
-# ----------------------------------------------------------------------------------------
-@njit(cache=True)
-def _axis_rotation(axis, q):
-    """Rotation by ``q`` [rad] about the unit ``axis`` (Rodrigues)."""
-    c, s = np.cos(q), np.sin(q)
-    x, y, z = axis[0], axis[1], axis[2]
-    C = 1.0 - c
-    R = np.empty((3, 3))
-    R[0, 0], R[0, 1], R[0, 2] = c + x * x * C, x * y * C - z * s, x * z * C + y * s
-    R[1, 0], R[1, 1], R[1, 2] = y * x * C + z * s, c + y * y * C, y * z * C - x * s
-    R[2, 0], R[2, 1], R[2, 2] = z * x * C - y * s, z * y * C + x * s, c + z * z * C
-    return R
-
-
-@njit(cache=True)
-def _quaternion_rotation(w, x, y, z):
-    """Rotation matrix of a (not necessarily unit) quaternion, as Drake's RotationMatrix(q)."""
-    s = 2.0 / (w * w + x * x + y * y + z * z)
-    R = np.empty((3, 3))
-    R[0, 0], R[0, 1], R[0, 2] = 1.0 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)
-    R[1, 0], R[1, 1], R[1, 2] = s * (x * y + w * z), 1.0 - s * (x * x + z * z), s * (y * z - w * x)
-    R[2, 0], R[2, 1], R[2, 2] = s * (x * z - w * y), s * (y * z + w * x), 1.0 - s * (x * x + y * y)
-    return R
-
-
-@njit(cache=True)
-def _mat3(A, B, out):
-    """out = A B for 3×3 (explicit loops: numba's ``@`` calls BLAS, slow at this size)."""
-    for i in range(3):
-        for j in range(3):
-            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
-
-
-@njit(cache=True)
-def _affine3(p, R, v, out):
-    """out = p + R v for 3-vectors."""
-    for i in range(3):
-        out[i] = p[i] + R[i, 0] * v[0] + R[i, 1] * v[1] + R[i, 2] * v[2]
-
-
-@njit(cache=True)
-def chain_kinematics(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB):
-    """World poses of the trunk and of the 8 leg bodies from a floating walker's plant state.
-
-    Args:
-        x: plant state (nq + nv); ``iq``: index in ``x`` of the trunk's quaternion floating
-            joint positions [qw, qx, qy, qz, px, py, pz]; ``iv``: index in ``x`` of its
-            velocities [ω_W, v_W].
-        q_index: (8,) joint-angle slots, order [L HP, L HR, L K, L A, R HP, R HR, R K, R A];
-            each leg is a serial chain trunk → hip → thigh → shank → foot.
-        R_PF, p_PF: (8, 3, 3), (8, 3) joint frame F in the parent body; ``axes`` (8, 3) the
-            revolute axis in F; R_MB, p_MB: the child body frame B in the joint's child frame M.
-
-    Returns:
-        ``(R, p, v_T, w_T)``: (9, 3, 3) and (9, 3) world poses of [trunk, then per leg hip,
-        thigh, shank, foot], the trunk's translational and angular velocity (Drake world).
-    """
-    R = np.empty((9, 3, 3))
-    p = np.empty((9, 3))
-    R[0] = _quaternion_rotation(x[iq], x[iq + 1], x[iq + 2], x[iq + 3])
-    p[0, 0], p[0, 1], p[0, 2] = x[iq + 4], x[iq + 5], x[iq + 6]
-    R_WF = np.empty((3, 3))
-    R_WM = np.empty((3, 3))
-    p_WF = np.empty(3)
-    for leg in range(2):
-        parent = 0
-        for j in range(4):
-            k = 4 * leg + j
-            b = 1 + k
-            _mat3(R[parent], R_PF[k], R_WF)
-            _affine3(p[parent], R[parent], p_PF[k], p_WF)
-            _mat3(R_WF, _axis_rotation(axes[k], x[q_index[k]]), R_WM)
-            _mat3(R_WM, R_MB[k], R[b])
-            _affine3(p_WF, R_WM, p_MB[k], p[b])
-            parent = b
-    w_T = np.empty(3)
-    v_T = np.empty(3)
-    for i in range(3):
-        w_T[i] = x[iv + i]
-        v_T[i] = x[iv + 3 + i]
-    return R, p, v_T, w_T
-
-
-@njit(cache=True)
-def _vec3(R, v):
-    out = np.empty(3)
-    for i in range(3):
-        out[i] = R[i, 0] * v[0] + R[i, 1] * v[1] + R[i, 2] * v[2]
-    return out
-
-
-#: rows of :func:`chain_kinematics` for [left, right] thigh (hip centre) and foot (ankle centre)
-THIGH_ROWS, FOOT_ROWS = (2, 6), (4, 8)
-
-
-@njit(cache=True)
 def vestibular_kernel(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB, R_MW):
     """:func:`raw_sensors` of plant state ``x`` (compiled kinematics, model axes ``R_MW``)."""
     R, p, v, w = chain_kinematics(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB)
     R_MT = np.empty((3, 3))
-    _mat3(R_MW, R[0], R_MT)
+    mat3_into(R_MW, R[0], R_MT)
     (hl, hr), (al, ar) = THIGH_ROWS, FOOT_ROWS
-    return raw_sensors(_vec3(R_MW, p[0]), _vec3(R_MW, v), _vec3(R_MW, w), R_MT, _vec3(R_MW, p[hl]), _vec3(R_MW, p[hr]),
-                       _vec3(R_MW, p[al]), _vec3(R_MW, p[ar]))
+    return raw_sensors(mat_vec(R_MW, p[0]), mat_vec(R_MW, v), mat_vec(R_MW, w), R_MT, mat_vec(R_MW, p[hl]), mat_vec(R_MW, p[hr]),
+                       mat_vec(R_MW, p[al]), mat_vec(R_MW, p[ar]))
 
 
-@njit(cache=True)
-def foot_sphere_heights(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB, points, ground):
-    """:func:`sphere_heights_kernel` of plant state ``x`` (compiled kinematics)."""
-    R, p, _, _ = chain_kinematics(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB)
-    al, ar = FOOT_ROWS
-    return sphere_heights_kernel(R[al], p[al], R[ar], p[ar], points, ground)
+# --------------------------------------------------------------------------------------
+# Vestibular system, §2.10
+# --------------------------------------------------------------------------------------
+SENSOR_TAU = float(_FILTERS["body_frame_sensors"]["tau"])  # 0.01 s
+RATE_TAU = 0.015  # DER_0.015 of the trunk angles, §2.10 (s/(0.015 s + 1))
 
 
-@njit(cache=True)
-def contact_flags_of(heights, radius):
-    """[left, right] ∈ {0, 1} from the 2×4 sphere-centre heights: any sphere centre of the foot
-    lower than ``radius`` (§2.7)."""
-    out = np.zeros(2)
-    for i in range(2):
-        for k in range(heights.shape[1]):
-            if heights[i, k] < radius:
-                out[i] = 1.0
-    return out
+def _require_floating(body: Body, who: str) -> None:
+    if body.fixed_trunk:
+        raise ValueError(f"{who} needs a floating-trunk Body (add_body(fixed_trunk=False))")
+
+
+class Vestibular(LeafSystem):
+    """The "Vestibular System" of MODEL_SPEC §2.10: raw (unfiltered, undelayed) sensors.
+
+    Input ``state`` (nq + nv): the plant state of a FLOATING-trunk :class:`Body`.
+    Kinematics on a private plant context; formulas of :mod:`walker.sensors.vestibular`.
+
+    Outputs (model axes, m, m/s, rad, rad/s; direct feedthrough from ``state``):
+
+    * ``raw_sensors`` (23): ``[body_sensors_raw, world_sensors_raw]``, the one port the
+      walking diagram reads (C++ selections split it, :func:`add_vestibular`); the three
+      below are its parts, for analysis:
+
+    * ``body_sensors_raw`` (11): ``[d_L(3), d_R(3), v_h(3), TrunkRot_sag, TrunkRot_lat]``
+      -- heading-frame trunk-COM-minus-ankle vectors, heading-frame trunk-COM velocity,
+      trunk pitch (negative = forward lean) and roll (positive = right hip lower). These
+      are the first 11 entries of §2.10's 13-vector; the two rates exist only as
+      ``DER_0.015`` of the raw angles, so :func:`add_vestibular` appends them;
+    * ``trunk_pitch_roll_raw`` (2): ``[TrunkRot_sag, TrunkRot_lat]``, the inputs of the rate
+      filters;
+    * ``world_sensors_raw`` (12): ``[p_T(3), v_T(3), ω_T(3), EulerXYZ(3)]``: trunk COM
+      position, velocity, angular velocity (world axes) and intrinsic X-Y-Z Euler angles
+      ``R_MT = Rx(a) Ry(b) Rz(c)``.
+    """
+
+    def __init__(self, body: Body):
+        super().__init__()
+        _require_floating(body, "Vestibular")
+        self._body = body
+        self._plant = body.plant
+        self._ctx = body.plant.CreateDefaultContext()
+        self._R_MW = np.ascontiguousarray(R_WM.matrix().T)
+        self._hips = tuple(body.thigh_frames[leg] for leg in LEGS)
+        self._ankles = tuple(body.foot_frames[leg] for leg in LEGS)
+        self._chain = body.chain_constants()
+        self.state_port = self.DeclareVectorInputPort("state", body.num_plant_states)
+        cache = self.DeclareCacheEntry(
+            "raw vestibular signals [body 11, world 12]",
+            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(N_BODY_RAW + N_WORLD)), calc=self._CalcRaw),
+            prerequisites_of_calc={self.state_port.ticket()},
+        )
+        self._cache = cache
+        from_cache = {cache.ticket()}
+        # computed directly, not through the cache: one callback per step instead of two
+        self.raw_sensors_port = self.DeclareVectorOutputPort(
+            "raw_sensors", N_BODY_RAW + N_WORLD, lambda c, o: o.SetFromVector(self.sensors(self.state_port.Eval(c))),
+            prerequisites_of_calc={self.state_port.ticket()},
+        )
+        self.body_sensors_raw_port = self.DeclareVectorOutputPort(
+            "body_sensors_raw", N_BODY_RAW, lambda c, o: o.SetFromVector(self._raw(c)[:N_BODY_RAW]),
+            prerequisites_of_calc=from_cache,
+        )
+        self.trunk_pitch_roll_raw_port = self.DeclareVectorOutputPort(
+            "trunk_pitch_roll_raw", 2, lambda c, o: o.SetFromVector(self._raw(c)[9:11]), prerequisites_of_calc=from_cache
+        )
+        self.world_sensors_raw_port = self.DeclareVectorOutputPort(
+            "world_sensors_raw", N_WORLD, lambda c, o: o.SetFromVector(self._raw(c)[N_BODY_RAW:]),
+            prerequisites_of_calc=from_cache,
+        )
+
+    def _raw(self, context) -> np.ndarray:
+        return self._cache.Eval(context)
+
+    def sensors(self, x) -> np.ndarray:
+        """Plain-function form: ``[body 11, world 12]`` for plant state ``x`` (compiled
+        kinematics, :func:`walker.sensors.vestibular.vestibular_kernel`; equal to :meth:`sensors_drake`)."""
+        return vestibular_kernel(np.asarray(x, float), *self._chain, self._R_MW)
+
+    def sensors_drake(self, x) -> np.ndarray:
+        """:meth:`sensors` with Drake's kinematics on a private plant context (reference)."""
+        plant, ctx = self._plant, self._ctx
+        plant.SetPositionsAndVelocities(ctx, x)
+        trunk = self._body.trunk
+        X_WT = trunk.EvalPoseInWorld(ctx)
+        V_WT = trunk.EvalSpatialVelocityInWorld(ctx)
+        RT = self._R_MW
+        p_T = RT @ X_WT.translation()
+        v_T = RT @ V_WT.translational()
+        w_T = RT @ V_WT.rotational()
+        R_MT = RT @ X_WT.rotation().matrix()
+        p_HL, p_HR = (RT @ f.CalcPoseInWorld(ctx).translation() for f in self._hips)
+        p_AL, p_AR = (RT @ f.CalcPoseInWorld(ctx).translation() for f in self._ankles)
+        # compiled form of body_frame_sensors + euler_xyz_intrinsic (walker.sensors.vestibular)
+        return raw_sensors(p_T, v_T, w_T, R_MT, p_HL, p_HR, p_AL, p_AR)
+
+    def _CalcRaw(self, context, value):
+        value.get_mutable_value()[:] = self.sensors(self.state_port.Eval(context))
+
+
+@dataclass
+class VestibularSubsystems:
+    """What :func:`add_vestibular` added; ``body_sensors`` / ``world_sensors`` are the
+    filtered 13- / 12-vector output ports of §2.10."""
+
+    vestibular: Vestibular
+    rate_filter: object  # DER_0.015, 2 channels (C++ LinearSystem)
+    body_mux: Multiplexer  # [raw 11, rates 2] -> 13
+    body_filter: object  # LPF_0.01, 13 channels, IC init_sensor_body
+    world_filter: object  # LPF_0.01, 12 channels, IC init_sensor_world
+
+    @property
+    def body_sensors(self) -> OutputPort:
+        return self.body_filter.get_output_port()
+
+    @property
+    def world_sensors(self) -> OutputPort:
+        return self.world_filter.get_output_port()
+
+
+def add_vestibular(
+    builder: DiagramBuilder, body: Body, period: float, *, rate_filter_start: str = "as_built", name: str = "vestibular"
+) -> VestibularSubsystems:
+    """Add :class:`Vestibular` with its filters, fed by ``body.plant``'s state (MODEL_SPEC §2.10).
+
+    Signal flow (C++ selections and filters of :mod:`walker.sensors.filters`, period ``period``)::
+
+        plant.state ─► Vestibular.raw_sensors (23) ─┬─ [0:11] body raw ──────────────────┐
+                                                    ├─ [9:11] pitch, roll ─► DER_0.015 ─┴► Mux ─► LPF_0.01 (13) ─► body_sensors
+                                                    └─ [11:23] world raw ─────────────────────► LPF_0.01 (12) ─► world_sensors
+
+    i.e. TrunkRotVel = LPF_0.01(DER_0.015(raw angle)), the angles LPF_0.01(raw angle)
+    (§8 item 20). LPF initial states: ``init_sensor_body`` (rates 0) and
+    ``init_sensor_world``.
+
+    Args:
+        rate_filter_start: ``"as_built"`` -- DER filters at zero state (their first output is
+            TrunkRot/0.015 ≈ −11 rad/s for the pitch, the reference start-up spike, §2.9);
+            ``"settled"`` -- DER states at the initial angles of ``init_sensor_body`` (no spike).
+        name: prefix of the added subsystems' names.
+    """
+    _require_floating(body, "add_vestibular")
+    if rate_filter_start not in ("as_built", "settled"):
+        raise ValueError(f"rate_filter_start must be 'as_built' or 'settled', got {rate_filter_start!r}")
+    init_body, init_world = mat_file("init_sensor_body"), mat_file("init_sensor_world")
+    vest = builder.AddSystem(Vestibular(body))
+    vest.set_name(name)
+    der = filtered_derivative(RATE_TAU, 2, period)
+    der.set_name(f"{name}_trunk_rate_der_0.015s")
+    if rate_filter_start == "settled":
+        der.configure_default_state(init_body[TRUNK_ROT_SAG : TRUNK_ROT_LAT + 1].copy())
+    builder.AddSystem(der)
+    mux = builder.AddSystem(Multiplexer([N_BODY_RAW, 2]))
+    mux.set_name(f"{name}_body_sensor_mux")
+    lpf_body = low_pass_filter(SENSOR_TAU, N_BODY, period, init_body)
+    lpf_body.set_name(f"{name}_body_sensors_lpf_0.01s")
+    builder.AddSystem(lpf_body)
+    lpf_world = low_pass_filter(SENSOR_TAU, N_WORLD, period, init_world)
+    lpf_world.set_name(f"{name}_world_sensors_lpf_0.01s")
+    builder.AddSystem(lpf_world)
+    builder.Connect(body.plant.get_state_output_port(), vest.state_port)
+
+    def select(first, size, what):
+        M = np.zeros((size, N_BODY_RAW + N_WORLD))
+        M[np.arange(size), first + np.arange(size)] = 1.0
+        gain = builder.AddSystem(MatrixGain(M))
+        gain.set_name(f"{name}_{what}")
+        builder.Connect(vest.raw_sensors_port, gain.get_input_port())
+        return gain.get_output_port()
+
+    builder.Connect(select(TRUNK_ROT_SAG, 2, "trunk_pitch_roll_raw"), der.get_input_port())
+    builder.Connect(select(0, N_BODY_RAW, "body_sensors_raw"), mux.get_input_port(0))
+    builder.Connect(der.get_output_port(), mux.get_input_port(1))
+    builder.Connect(mux.get_output_port(), lpf_body.get_input_port())
+    builder.Connect(select(N_BODY_RAW, N_WORLD, "world_sensors_raw"), lpf_world.get_input_port())
+    return VestibularSubsystems(vest, der, mux, lpf_body, lpf_world)

@@ -1,4 +1,4 @@
-"""Stance-leg spinal control and leg selection (MODEL_SPEC §4, §5 "Leg selection").
+"""Stance-leg spinal control (MODEL_SPEC §4).
 
 * :func:`stance_modules` / :func:`stance_stimulation` -- the five stance reflex modules of
   Song & Geyer (2015) as built in ``nmsRR.slx`` (§4.2), plus the coronal (hip ab/adductor)
@@ -7,12 +7,11 @@
   are the already-delayed sensory signals of §4.1 (for analysing the law on its own);
 * :class:`DelayedStanceReflexes` -- the block of the walking diagram: the same law behind the
   transport delays of §4.1, held as a ring buffer in its discrete state;
-  :func:`add_stance_reflexes` adds and connects one;
-* :class:`LegSelector` -- the Spinal Layer's two switches: per leg the stance or the swing
-  stimulation (§5).
+  :func:`add_stance_reflexes` adds and connects one.
 
 Both legs' stance reflexes run at all times (as in the original model); the selector
-decides which leg's output reaches the muscles.
+(:class:`walker.spinal.leg_selector.LegSelector`, §5) decides which leg's output reaches the
+muscles.
 
 Transport delays of a discrete model
 ------------------------------------
@@ -32,7 +31,9 @@ import numpy as np
 from numba import njit
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, OutputPort
 
-from .params import LEGS, MUSCLES, N_MUSCLES, N_MUSCLES_LEG, muscle_constants, raw, reflex_parameters
+from ..sensors.layout import N_BODY, TRUNK_ROT_LAT, TRUNK_ROT_SAG, TRUNK_ROT_VEL_LAT, TRUNK_ROT_VEL_SAG
+
+from ..model.params import LEGS, MUSCLES, N_MUSCLES, N_MUSCLES_LEG, muscle_constants, raw, reflex_parameters
 
 _CLIP = raw()["muscles"]["shared"]["stance_stim_clip"]
 #: stance stimulation limits (§4.2 "Final")
@@ -65,10 +66,6 @@ HAB, HAD, HFL, GLU, HAM, RF, VAS, BFSH, GAS, SOL, TA = (
     MUSCLES.index(m) for m in ("HAB", "HAD", "HFL", "GLU", "HAM", "RF", "VAS", "BFSH", "GAS", "SOL", "TA")
 )
 
-# positions of the 13 body-frame sensors (§2.10) read by the stance reflexes
-_TRUNK_ROT_SAG, _TRUNK_ROT_LAT, _TRUNK_VEL_SAG, _TRUNK_VEL_LAT = 9, 10, 11, 12
-
-
 @njit(cache=True)
 def _pos(x: float) -> float:
     """``[x]^+``."""
@@ -79,7 +76,7 @@ def _pos(x: float) -> float:
 def stance_modules(F_short, F_mid, F_long, l_mid, l_long, theta, omega, theta_lat, omega_lat, S_sw_c, p):
     r"""Contribution of every stance module to the 11 stimulations of one leg (MODEL_SPEC §4.2).
 
-    Args (11-vectors in :data:`walker.params.MUSCLES` order, all already delayed, §4.1):
+    Args (11-vectors in :data:`walker.model.params.MUSCLES` order, all already delayed, §4.1):
         F_short: F_mtu [N] delayed 2.5 ms (GLU, HAM, HAB are read).
         F_mid: F_mtu [N] delayed 5 ms (VAS).
         F_long: F_mtu [N] delayed 10 ms (GAS, SOL).
@@ -199,7 +196,7 @@ class StanceReflexes(LeafSystem):
 
     Args:
         leg: ``"left"`` or ``"right"`` (names the block; the law is the same for both legs).
-        params: p1..p53 (default :func:`walker.params.reflex_parameters`); the speed study
+        params: p1..p53 (default :func:`walker.model.params.reflex_parameters`); the speed study
             varies θ_ref = −p41.
     """
 
@@ -296,10 +293,10 @@ def _sensory_row(F, l_ce, body, first, inv_lopt, lat_sign):
     for i in range(n):
         row[i] = F[first + i]
         row[n + i] = l_ce[first + i] * inv_lopt[i]
-    row[2 * n] = -body[9]  # θ = −TrunkRot_sag
-    row[2 * n + 1] = -body[11]  # ω = −TrunkRotVel_sag
-    row[2 * n + 2] = lat_sign * body[10]  # θ_lat,X = s_X·TrunkRot_lat
-    row[2 * n + 3] = lat_sign * body[12]  # ω_lat,X = s_X·TrunkRotVel_lat
+    row[2 * n] = -body[TRUNK_ROT_SAG]  # θ = −TrunkRot_sag
+    row[2 * n + 1] = -body[TRUNK_ROT_VEL_SAG]  # ω = −TrunkRotVel_sag
+    row[2 * n + 2] = lat_sign * body[TRUNK_ROT_LAT]  # θ_lat,X = s_X·TrunkRot_lat
+    row[2 * n + 3] = lat_sign * body[TRUNK_ROT_VEL_LAT]  # ω_lat,X = s_X·TrunkRotVel_lat
     return row
 
 
@@ -344,7 +341,7 @@ class DelayedStanceReflexes(LeafSystem):
 
     Inputs (raw, undelayed): ``muscle_force`` (22) F_mtu [N] (``MuscleBank.force``),
     ``fiber_length`` (22) l_ce [m] (normalised by l_opt here), ``body_sensors`` (13, the
-    filtered §2.10 vector of :func:`walker.gait.add_vestibular`; TrunkRot_sag/lat and their
+    filtered §2.10 vector of :func:`walker.sensors.vestibular.add_vestibular`; TrunkRot_sag/lat and their
     rates are read) and ``swing_stimulation`` (22, ``StretchReflex.stimulation``: the
     contralateral 11 enter M4 and the coronal law undelayed).
 
@@ -374,7 +371,7 @@ class DelayedStanceReflexes(LeafSystem):
         self._lat_sign = LATERAL_SIGN[leg]
         self.muscle_force_port = self.DeclareVectorInputPort("muscle_force", N_MUSCLES)
         self.fiber_length_port = self.DeclareVectorInputPort("fiber_length", N_MUSCLES)
-        self.body_sensors_port = self.DeclareVectorInputPort("body_sensors", 13)
+        self.body_sensors_port = self.DeclareVectorInputPort("body_sensors", N_BODY)
         self.swing_stimulation_port = self.DeclareVectorInputPort("swing_stimulation", N_MUSCLES)
         self._xd = self.DeclareDiscreteState(np.zeros(1 + self.depth * ROW_SIZE))
         # offset 0, not one period: periodic events of one period and offset are simultaneous
@@ -450,44 +447,3 @@ def add_stance_reflexes(
     builder.Connect(body_sensors, reflex.body_sensors_port)
     builder.Connect(swing_stimulation, reflex.swing_stimulation_port)
     return reflex
-
-
-# --------------------------------------------------------------------------------------
-# leg selection
-# --------------------------------------------------------------------------------------
-class LegSelector(LeafSystem):
-    """The Spinal Layer's switches (MODEL_SPEC §5 "Leg selection").
-
-    .. math::
-
-        S_L = \\begin{cases} S_{st,L} & \\text{LeftRight} \\\\ S_{sw,L} & \\text{else}\\end{cases},\\qquad
-        S_R = \\begin{cases} S_{sw,R} & \\text{LeftRight} \\\\ S_{st,R} & \\text{else}\\end{cases}
-
-    Inputs ``stance_stimulation_left`` (11), ``stance_stimulation_right`` (11),
-    ``swing_stimulation`` (22, left then right), ``left_stance`` (1: the FSM's LeftRight
-    flag, 1 ⇔ left leg in stance; > 0.5 counts as true), ``trailing_stance`` (1, optional,
-    :class:`walker.gait.GaitStateMachine`): while 1 the swing leg too keeps its stance
-    stimulation (a double-support window; unconnected = 0, as built). Output
-    ``stimulation`` (22). Stateless, direct feedthrough from every input.
-    """
-
-    def __init__(self):
-        super().__init__()
-        n = N_MUSCLES_LEG
-        self.stance_stimulation_left_port = self.DeclareVectorInputPort("stance_stimulation_left", n)
-        self.stance_stimulation_right_port = self.DeclareVectorInputPort("stance_stimulation_right", n)
-        self.swing_stimulation_port = self.DeclareVectorInputPort("swing_stimulation", N_MUSCLES)
-        self.left_stance_port = self.DeclareVectorInputPort("left_stance", 1)
-        self.trailing_stance_port = self.DeclareVectorInputPort("trailing_stance", 1)
-        self.stimulation_port = self.DeclareVectorOutputPort("stimulation", N_MUSCLES, self._CalcStimulation)
-
-    def _CalcStimulation(self, context, output):
-        n = N_MUSCLES_LEG
-        s = self.swing_stimulation_port.Eval(context)  # a fresh array: safe to overwrite
-        left = self.left_stance_port.Eval(context)[0] > 0.5
-        both = self.trailing_stance_port.HasValue(context) and self.trailing_stance_port.Eval(context)[0] > 0.5
-        if left or both:
-            s[:n] = self.stance_stimulation_left_port.Eval(context)
-        if not left or both:
-            s[n:] = self.stance_stimulation_right_port.Eval(context)
-        output.SetFromVector(s)

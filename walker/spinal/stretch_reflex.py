@@ -9,8 +9,8 @@ import numpy as np
 from numba import njit
 from pydrake.systems.framework import LeafSystem
 
-from .filters import lowpass_coefficient
-from .params import N_MUSCLES, muscle_constants, raw
+from ..model.params import N_MUSCLES, muscle_constants, raw
+from ..sensors.filters import lowpass_coefficient
 
 _CLIP = raw()["muscles"]["shared"]["swing_stim_clip"]
 #: stretch-reflex output limits (§5)
@@ -27,7 +27,7 @@ class StretchReflex(LeafSystem):
         S_{sw} = \\mathrm{clip}\\big(K_l(\\hat u + \\hat l_{ce}) + K_v(\\hat{\\dot u} + \\hat v_{ce}) - h,\\;0.001,\\;1\\big)
 
     with ``û = LPF(u)``, ``u̇̂ = DER(u)``, ``l̂ = LPF(l_ce)``, ``v̂ = LPF(v_ce)``, all
-    first-order with τ = 2.5 ms (exact discretisation, :mod:`walker.filters`);
+    first-order with τ = 2.5 ms (exact discretisation, :mod:`walker.sensors.filters`);
     K_l = 5 1/m, K_v = 0.03 s/m, h = 0.65; l_ce in metres (not normalised, §8 item 19).
 
     Inputs ``descending_command`` (u, 22, m), ``fiber_length`` (l_ce, 22, m),

@@ -17,7 +17,7 @@ motion of the planned movement over the same window:
 The window is the one the paper reports: the whole 10-s trial for the sinusoid study,
 each movement (then averaged over the 24 movements) for the centre-out ankle path, each
 100-movement sequence for the random study. Applied to the authors' own fixed-trunk
-outputs (``walker/data/authors_fixed_trunk.npz``) this definition gives 0.029 for the
+outputs (``walker/model/data/authors_fixed_trunk.npz``) this definition gives 0.029 for the
 centre-out ankle path (paper 0.028) and 0.024 / 0.020 / 0.027 / 0.083 for the sinusoid
 joints (paper 0.022 / 0.018 / 0.029 / 0.09), which is how it was identified.
 """

@@ -10,6 +10,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
+from pydrake.systems.framework import DiagramBuilder
+
+from ..body.plant import add_body
 
 
 def write_replay(path, t, q8, *, fixed_trunk: bool = True, trunk_position=(0.0, 1.5, 0.0), trunk_poses=None, fps: float = 50.0):
@@ -19,11 +23,6 @@ def write_replay(path, t, q8, *, fixed_trunk: bool = True, trunk_position=(0.0, 
     of the trunk for a floating body; otherwise the trunk is welded at
     ``trunk_position`` (model axes, m).
     """
-    from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
-    from pydrake.systems.framework import DiagramBuilder
-
-    from .body import add_body
-
     t = np.asarray(t, float)
     q8 = np.asarray(q8, float)
     builder = DiagramBuilder()

@@ -9,7 +9,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .params import JOINTS  # noqa: E402
+from ..model.params import JOINTS  # noqa: E402
 
 JOINT_LABELS = {"hip_pitch": "hip pitch", "hip_roll": "hip roll (+ abduction)", "knee": "knee", "ankle": "ankle (+ plantarflexion)"}
 REALISED = dict(color="tab:blue", lw=1.2)

@@ -7,7 +7,7 @@ swing-leg controller (planner → internal model → stretch reflex → muscles)
   to the centre (the walking initial posture of the left leg). Targets are the ankle
   positions (and end ankle angles) that the authors' own fixed-trunk run
   ``out_muscle_b`` reached, rounded to 1 mm / 0.01 rad, turned into joint targets by
-  closed-form inverse kinematics (:func:`walker.kinematics.leg_ik`).
+  closed-form inverse kinematics (:func:`walker.body.kinematics.leg_ik`).
 * ``sinusoid`` — all four joints move back and forth between two postures of a stepping
   movement (those of the authors' run ``out1_muscle``) at 1 Hz for 10 s.
 * ``random`` — 11 movement times 0.1…1.0 s, 100 random targets each, uniform per joint,
@@ -18,25 +18,32 @@ swing-leg controller (planner → internal model → stretch reflex → muscles)
 
 The "planned" trajectory of a movement is the nominal minimum-jerk quintic from the
 previous target (at rest) to the new one in the movement time; errors are the
-nRMSE of :mod:`walker.analysis` (RMSE ÷ range of motion).
+nRMSE of :mod:`walker.studies.analysis` (RMSE ÷ range of motion).
 """
 
+import json
 import math
+import multiprocessing as mp
+import sys
 import time as _time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
-
+from pathlib import Path
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, TrajectorySource
-from pydrake.trajectories import PiecewisePolynomial
 
-from .. import analysis, minjerk
-from ..kinematics import ankle_positions, leg_ik
-from ..params import DATA_DIR, JOINTS, N_JOINTS, N_JOINTS_LEG, initial_joint_angles, joint_limits, muscle_constants
-from ..reporting import advance_in_chunks, jsonable, progress_printer
-from ..scenario import field
+from ..body.kinematics import ankle_positions, leg_ik
+from ..diagrams import build_fixed_trunk
+from ..model.params import (DATA_DIR, JOINT_NAMES, JOINTS, MUSCLE_NAMES, N_JOINTS, N_JOINTS_LEG, N_MUSCLES_LEG,
+                            initial_joint_angles, joint_limits, muscle_constants)
+from ..model.scenario import dump_scenario, field
+from ..muscles.mtu import mtu_lengths
+from ..supraspinal import minjerk
+from ..supraspinal.schedule import MovementSchedule
+from . import analysis, plots
+from .animation import write_replay
+from .reporting import advance_in_chunks, jsonable, progress_printer
 
 STUDIES = ("center-out", "sinusoid", "random")
 
@@ -137,46 +144,6 @@ class ReachScenario:
                 raise ValueError(f"random.movement_times_s[{i}] = {T} is out of range: allowed [0.05, 5.0]")
 
 
-class MovementSchedule(Diagram):
-    """Piecewise-constant movement goals for the planner, as a function of time (C++ sources).
-
-    Movement ``k`` starts at ``starts[k]``, lasts ``durations[k]`` and aims at
-    ``targets[k]`` (8 joint angles, zero target velocity and acceleration).
-    Outputs ``target`` (24), ``phase`` (2: k, duration) and ``swing_mask`` (8).
-    After the last movement its (expired) phase persists: the planner then commands
-    zero acceleration and the reflexes hold the leg. Built from Drake's
-    ``TrajectorySource`` (zero-order hold) so that it costs no Python per step.
-    """
-
-    def __init__(self, starts, durations, targets, mask):
-        super().__init__()
-        self.starts = np.asarray(starts, float)
-        self.durations = np.asarray(durations, float)
-        self.targets = np.asarray(targets, float).reshape(-1, N_JOINTS)
-        self.mask = np.asarray(mask, float)
-        n = len(self.starts)
-        values = np.zeros((3 * N_JOINTS + 2, n))
-        values[:N_JOINTS] = self.targets.T
-        values[3 * N_JOINTS] = np.arange(n)
-        values[3 * N_JOINTS + 1] = self.durations
-        # ZOH breaks: the movement k holds on [starts[k], starts[k+1]); one extra break ends the last one
-        breaks = np.append(self.starts, self.starts[-1] + max(self.durations[-1], 1e-3))
-        values = np.hstack([values, values[:, -1:]])
-        b = DiagramBuilder()
-        src = b.AddNamedSystem("goals", TrajectorySource(PiecewisePolynomial.ZeroOrderHold(breaks, values)))
-        demux = b.AddNamedSystem("split", Demultiplexer([3 * N_JOINTS, 2]))
-        b.Connect(src.get_output_port(), demux.get_input_port())
-        mask_src = b.AddNamedSystem("mask", ConstantVectorSource(self.mask))
-        b.ExportOutput(demux.get_output_port(0), "target")
-        b.ExportOutput(demux.get_output_port(1), "phase")
-        b.ExportOutput(mask_src.get_output_port(), "swing_mask")
-        b.BuildInto(self)
-
-    @property
-    def end_time(self) -> float:
-        return float(self.starts[-1] + self.durations[-1])
-
-
 @dataclass
 class Movements:
     """A movement sequence of one leg: start posture, then (target, duration) pairs."""
@@ -256,8 +223,6 @@ def sinusoid_movements(scn: ReachScenario) -> Movements:
 
 def feasible(q4: np.ndarray, leg: str) -> bool:
     """No MTU of the moving leg shorter than its tendon slack length (paper: such postures excluded)."""
-    from ..muscles import mtu_lengths
-
     q8 = initial_joint_angles()
     q8[_leg_slice(leg)] = q4
     mc = muscle_constants()
@@ -301,8 +266,6 @@ def simulate(scn: ReachScenario, mv: Movements, progress=None, chunk: float = 0.
     Stops cleanly (status ``diverged`` with a reason) on NaN or a joint more than
     0.5 rad outside its soft limits, and still returns what was logged.
     """
-    from ..diagrams import build_fixed_trunk
-
     sched = make_schedule(mv, scn.leg, scn.hold_other_leg)
     fd = build_fixed_trunk(
         sched, period=scn.period_s, trunk_height=scn.trunk_height_m,
@@ -409,7 +372,7 @@ def random_sequence_metrics(mv: Movements, t, q_leg, leg: str) -> dict:
 
 # ---------------------------------------------------------------- authors' runs
 def authors_runs() -> dict:
-    """The authors' fixed-trunk outputs shipped in ``walker/data/authors_fixed_trunk.npz``.
+    """The authors' fixed-trunk outputs shipped in ``walker/model/data/authors_fixed_trunk.npz``.
 
     An extract of ``shared/reference/flexiblewalker_fixed_trunk_outputs.npz`` (MODEL_SPEC
     §7.1): runs out_muscle_b (centre-out), out1_muscle (sinusoid), out_rnd_m25…m60
@@ -493,13 +456,6 @@ def run_study(scn: ReachScenario, out_dir, *, replay: bool = True, quiet: bool =
     (Meshcat) and ``scenario.yaml`` (the resolved scenario). A run that diverges still
     writes what it has, with ``status`` and ``reason`` in the summary.
     """
-    import json
-    from pathlib import Path
-
-    from .. import plots
-    from ..params import MUSCLE_NAMES, N_MUSCLES_LEG
-    from ..scenario import dump_scenario
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     dump_scenario(scn, out / "scenario.yaml")
@@ -539,20 +495,12 @@ def run_study(scn: ReachScenario, out_dir, *, replay: bool = True, quiet: bool =
         plots.muscle_signals(out / "muscles.png", t, res["stimulation"][:, msl], res["muscle_force"][:, msl],
                              [n.split("_", 1)[1] for n in MUSCLE_NAMES[msl]], title=title)
         if replay:
-            from ..animation import write_replay
-
             write_replay(out / "replay.html", t, q, fixed_trunk=True, trunk_position=(0.0, scn.trunk_height_m, 0.0))
     else:
         jobs = [(scn, float(T), i) for i, T in enumerate(scn.random.movement_times_s)]
         results = []
-        import sys
-        import time as _t
-
-        t0 = _t.perf_counter()
+        t0 = _time.perf_counter()
         if scn.workers > 1:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor, as_completed
-
             with ProcessPoolExecutor(max_workers=scn.workers, mp_context=mp.get_context("spawn")) as ex:
                 futs = [ex.submit(_random_job, j) for j in jobs]
                 for k, f in enumerate(as_completed(futs)):
@@ -560,14 +508,14 @@ def run_study(scn: ReachScenario, out_dir, *, replay: bool = True, quiet: bool =
                     if not quiet:
                         r = results[-1]
                         sys.stderr.write(f"random: {k + 1}/{len(jobs)} sequences done (T = {r['T']:.2f} s, {r['status']}, "
-                                         f"{_t.perf_counter() - t0:.0f} s elapsed)\n")
+                                         f"{_time.perf_counter() - t0:.0f} s elapsed)\n")
         else:
             for k, j in enumerate(jobs):
                 results.append(_random_job(j))
                 if not quiet:
                     r = results[-1]
                     sys.stderr.write(f"random: {k + 1}/{len(jobs)} sequences done (T = {r['T']:.2f} s, {r['status']}, "
-                                     f"{_t.perf_counter() - t0:.0f} s elapsed)\n")
+                                     f"{_time.perf_counter() - t0:.0f} s elapsed)\n")
         results.sort(key=lambda r: r["index"])
         mts, mean, rows = [], {j: [] for j in JOINTS}, []
         lengths, cart = [], []
@@ -591,7 +539,7 @@ def run_study(scn: ReachScenario, out_dir, *, replay: bool = True, quiet: bool =
                 rj, pj = analysis.pearson(rows[:, -2], rows[:, 2 + k])
                 corr["path_length_vs_joint_rmse"][j] = {"R": rj, "p": pj}
         sim_s = sum(r["sim_s"] for r in results)
-        wall = _t.perf_counter() - t0
+        wall = _time.perf_counter() - t0
         summary.update(status="completed" if all(r["status"] == "completed" for r in results) else "diverged",
                        reason="; ".join(f"T={r['T']}: {r['reason']}" for r in results if r["reason"]) or None,
                        simulated_s=sim_s, wall_s=wall, workers=scn.workers,
@@ -611,8 +559,6 @@ def run_study(scn: ReachScenario, out_dir, *, replay: bool = True, quiet: bool =
         plots.joint_trajectories(out / "joint_trajectories.png", pick["t"], pick["q_leg"], pick["planned"],
                                  title=f"random targets, T = {pick['T']:.2f} s (first 10 s)", t_window=(0, 10.0))
         if replay:
-            from ..animation import write_replay
-
             q8 = np.tile(initial_joint_angles(), (int(w.sum()), 1))
             q8[:, sl] = pick["q_leg"][w]
             write_replay(out / "replay.html", pick["t"][w], q8, fixed_trunk=True, trunk_position=(0.0, scn.trunk_height_m, 0.0))
@@ -621,6 +567,4 @@ def run_study(scn: ReachScenario, out_dir, *, replay: bool = True, quiet: bool =
 
 
 def _joint_names():
-    from ..params import JOINT_NAMES
-
     return JOINT_NAMES

@@ -1,9 +1,8 @@
-"""Supraspinal layer: movement planning and the internal model (MODEL_SPEC §6.4–6.7).
+"""The supraspinal internal model (MODEL_SPEC §6.5–6.7).
 
-Blocks (each a Drake ``LeafSystem``, mirroring the Simulink subsystems of §1.1):
+Blocks (each a Drake ``LeafSystem``, mirroring the Simulink subsystems of §1.1; the planner
+of §6.4 is :mod:`walker.supraspinal.planner`):
 
-* :class:`MinimumJerkPlanner`  — "Minimal Jerk" (§6.4): online re-planned quintic,
-  desired joint accelerations of the swing leg;
 * :class:`InverseDynamics`     — "Inverse Dynamics" (§6.5): joint torques for the
   desired accelerations on a separate controller plant parsed from the same SDF;
 * :class:`ForceDistribution`   — "torques --> forces" (§6.6): iterative positive
@@ -19,64 +18,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 from pydrake.math import RotationMatrix
-from pydrake.multibody.tree import MultibodyForces
+from pydrake.multibody.tree import JointIndex, MultibodyForces
 from pydrake.systems.framework import LeafSystem
 
-from . import minjerk
-from .sensors import _axis_rotation, _mat3, _quaternion_rotation, _vec3
-from .params import N_JOINTS, N_JOINTS_LEG, N_MUSCLES, N_MUSCLES_LEG, muscle_constants, raw
-
-_PLANNER = raw()["control"]["planner"]
-#: |desired acceleration| saturation [rad/s²] (§6.4)
-ACCEL_LIMIT = float(_PLANNER["accel_saturation_rad_s2"])
-#: the planner stops re-planning below this remaining time [s] (§6.4, "timelimit")
-FREEZE_BELOW = float(_PLANNER["minimum_jerk_freeze_below_s"])
-
-
-class MinimumJerkPlanner(LeafSystem):
-    """Online minimum-jerk planner for the 8 leg joints (MODEL_SPEC §6.4, paper eqs. 3–9).
-
-    At every period ``h`` it re-plans a quintic from the measured, undelayed joint
-    state ``(q, q̇, q̈)`` to the target ``(θ̃, θ̃̇, θ̃̈)`` in the remaining phase time
-    ``T = T_tot − t_e`` and integrates the plan's initial jerk ``6 a_3`` into the
-    desired acceleration (forward Euler, the integral of eq. 9). Below
-    ``T = 0.03 s`` the last coefficients are frozen (see :mod:`walker.minjerk`).
-    A new phase id resets the integrators and the phase timer.
-
-    Output ``desired_acceleration`` (8, rad/s²) =
-    ``clip(∫j, ±2000) · swing_mask · [t_e < T_tot]`` — zero for joints that are not
-    planned (the stance leg) and once the phase has expired (as built for late swing).
-    It is a state output (no direct feedthrough).
-
-    Inputs: ``joint_state`` (16: q, q̇), ``joint_acceleration`` (8: q̈),
-    ``target`` (24: angles, velocities, accelerations), ``phase`` (2: id, duration
-    T_tot [s]), ``swing_mask`` (8: 1 = joint is planned).
-    """
-
-    def __init__(self, period: float = 1e-3):
-        super().__init__()
-        self.period = float(period)
-        self.joint_state_port = self.DeclareVectorInputPort("joint_state", 2 * N_JOINTS)
-        self.joint_acceleration_port = self.DeclareVectorInputPort("joint_acceleration", N_JOINTS)
-        self.target_port = self.DeclareVectorInputPort("target", 3 * N_JOINTS)
-        self.phase_port = self.DeclareVectorInputPort("phase", 2)
-        self.swing_mask_port = self.DeclareVectorInputPort("swing_mask", N_JOINTS)
-        init = np.zeros(minjerk.STATE_SIZE)
-        init[minjerk.I_PHASE] = -1.0  # forces a reset at the first update
-        self._plan_index = self.DeclareDiscreteState(init)
-        self._out_index = self.DeclareDiscreteState(N_JOINTS)
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._DoUpdate)
-        self.desired_acceleration_port = self.DeclareStateOutputPort("desired_acceleration", self._out_index)
-
-    def _DoUpdate(self, context, discrete_state):
-        phase = self.phase_port.Eval(context)
-        s_next, acc = minjerk.planner_step(
-            context.get_discrete_state(self._plan_index).get_value(), self.joint_state_port.Eval(context),
-            self.joint_acceleration_port.Eval(context), self.target_port.Eval(context), phase[0], phase[1],
-            self.period, FREEZE_BELOW, self.swing_mask_port.Eval(context), ACCEL_LIMIT,
-        )
-        discrete_state.get_mutable_vector(self._plan_index).SetFromVector(s_next)
-        discrete_state.get_mutable_vector(self._out_index).SetFromVector(acc)
+from ..body.kinematics import (add3, axis_rotation, cross3, mat3_into, mat_t_vec, mat_vec, quaternion_rotation, scale3,
+                               sub3)
+from ..body.plant import chain_constants
+from ..model.params import N_JOINTS, N_JOINTS_LEG, N_MUSCLES, N_MUSCLES_LEG, muscle_constants, raw
 
 
 @njit(cache=True)
@@ -94,7 +42,7 @@ def _base_state_into(x, base12, R_WM, iq, iv):
         [sa * sc - ca * sb * cc, sa * cc + ca * sb * sc, ca * cb],
     ])
     R = np.empty((3, 3))
-    _mat3(R_WM, R_MB, R)
+    mat3_into(R_WM, R_MB, R)
     tr = R[0, 0] + R[1, 1] + R[2, 2]
     if tr > 0:
         s = np.sqrt(tr + 1.0) * 2
@@ -109,9 +57,9 @@ def _base_state_into(x, base12, R_WM, iq, iv):
         s = np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1]) * 2
         w, qx, qy, qz = (R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s
     x[iq], x[iq + 1], x[iq + 2], x[iq + 3] = w, qx, qy, qz
-    p = _vec3(R_WM, base12[0:3])
-    v = _vec3(R_WM, base12[3:6])
-    om = _vec3(R_WM, base12[6:9])
+    p = mat_vec(R_WM, base12[0:3])
+    v = mat_vec(R_WM, base12[3:6])
+    om = mat_vec(R_WM, base12[6:9])
     for i in range(3):
         x[iq + 4 + i] = p[i]
         x[iv + i] = om[i]
@@ -137,51 +85,17 @@ def _gather(v, idx):
 
 
 @njit(cache=True)
-def _cr(a, b):
-    """Cross product of 3-tuples (tuples stay in registers: no allocation)."""
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
-@njit(cache=True)
-def _add(a, b):
-    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
-
-
-@njit(cache=True)
-def _sub(a, b):
-    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
-
-
-@njit(cache=True)
-def _scale(a, s):
-    return (a[0] * s, a[1] * s, a[2] * s)
-
-
-@njit(cache=True)
-def _mv(R, v):
-    return (R[0, 0] * v[0] + R[0, 1] * v[1] + R[0, 2] * v[2], R[1, 0] * v[0] + R[1, 1] * v[1] + R[1, 2] * v[2],
-            R[2, 0] * v[0] + R[2, 1] * v[1] + R[2, 2] * v[2])
-
-
-@njit(cache=True)
-def _mtv(R, v):
-    """Rᵀ v."""
-    return (R[0, 0] * v[0] + R[1, 0] * v[1] + R[2, 0] * v[2], R[0, 1] * v[0] + R[1, 1] * v[1] + R[2, 1] * v[2],
-            R[0, 2] * v[0] + R[1, 2] * v[1] + R[2, 2] * v[2])
-
-
-@njit(cache=True)
 def leg_inverse_dynamics(x, qdd8, iq, iv, q_index, qd_index, R_PF, p_PF, axes, R_MB, p_MB, mass, com_B, I_com_B, a_trunk):
     """Joint torques of the 8 leg joints by recursive Newton–Euler (compiled), the trunk's
     motion prescribed: its pose and velocity from ``x`` and its acceleration ``a_trunk``
     (translational, world; angular 0). With ``a_trunk = −g`` this is the inverse dynamics
     in gravity (uniform field ≡ accelerated base). Same conventions as
-    :func:`walker.sensors.chain_kinematics`; per leg body (hip, thigh, shank, foot, order of
+    :func:`walker.body.kinematics.chain_kinematics`; per leg body (hip, thigh, shank, foot, order of
     the joints): ``mass`` (8), ``com_B`` (8, 3) and the rotational inertia about the COM
     ``I_com_B`` (8, 3, 3), body frame. ``qd_index``: joint-rate slots in ``x``.
     Equals Drake's ``CalcInverseDynamics`` on the same plant (tests/test_internal_model.py).
     """
-    R0 = _quaternion_rotation(x[iq], x[iq + 1], x[iq + 2], x[iq + 3])
+    R0 = quaternion_rotation(x[iq], x[iq + 1], x[iq + 2], x[iq + 3])
     tau = np.zeros(8)
     R_WF = np.empty((3, 3))
     R_WM = np.empty((3, 3))
@@ -200,25 +114,25 @@ def leg_inverse_dynamics(x, qdd8, iq, iv, q_index, qd_index, R_PF, p_PF, axes, R
         for j in range(4):
             k = 4 * leg + j
             Rp = Rs[j]
-            _mat3(Rp, R_PF[k], R_WF)
-            p_F = _add(pp, _mv(Rp, p_PF[k]))
-            a = _mv(R_WF, axes[k])
+            mat3_into(Rp, R_PF[k], R_WF)
+            p_F = add3(pp, mat_vec(Rp, p_PF[k]))
+            a = mat_vec(R_WF, axes[k])
             qd, qdd = x[qd_index[k]], qdd8[k]
-            w = _add(wp, _scale(a, qd))
-            al = _add(_add(alp, _cr(wp, _scale(a, qd))), _scale(a, qdd))
-            _mat3(R_WF, _axis_rotation(axes[k], x[q_index[k]]), R_WM)
-            _mat3(R_WM, R_MB[k], Rs[j + 1])
+            w = add3(wp, scale3(a, qd))
+            al = add3(add3(alp, cross3(wp, scale3(a, qd))), scale3(a, qdd))
+            mat3_into(R_WF, axis_rotation(axes[k], x[q_index[k]]), R_WM)
+            mat3_into(R_WM, R_MB[k], Rs[j + 1])
             R = Rs[j + 1]
-            p = _add(p_F, _mv(R_WM, p_MB[k]))
-            r1 = _sub(p_F, pp)
-            r2 = _sub(p, p_F)
-            acc = _add(_add(_add(ap, _cr(alp, r1)), _add(_cr(wp, _cr(wp, r1)), _cr(al, r2))), _cr(w, _cr(w, r2)))
-            c = _mv(R, com_B[k])
-            a_c = _add(_add(acc, _cr(al, c)), _cr(w, _cr(w, c)))
+            p = add3(p_F, mat_vec(R_WM, p_MB[k]))
+            r1 = sub3(p_F, pp)
+            r2 = sub3(p, p_F)
+            acc = add3(add3(add3(ap, cross3(alp, r1)), add3(cross3(wp, cross3(wp, r1)), cross3(al, r2))), cross3(w, cross3(w, r2)))
+            c = mat_vec(R, com_B[k])
+            a_c = add3(add3(acc, cross3(al, c)), cross3(w, cross3(w, c)))
             # n = I_W α + ω × I_W ω with I_W = R I_B Rᵀ, applied as R (I_B (Rᵀ v))
-            Ial = _mv(R, _mv(I_com_B[k], _mtv(R, al)))
-            Iw = _mv(R, _mv(I_com_B[k], _mtv(R, w)))
-            nn = _add(Ial, _cr(w, Iw))
+            Ial = mat_vec(R, mat_vec(I_com_B[k], mat_t_vec(R, al)))
+            Iw = mat_vec(R, mat_vec(I_com_B[k], mat_t_vec(R, w)))
+            nn = add3(Ial, cross3(w, Iw))
             m = mass[k]
             for i in range(3):
                 f[j, i] = m * a_c[i]
@@ -231,11 +145,11 @@ def leg_inverse_dynamics(x, qdd8, iq, iv, q_index, qd_index, R_PF, p_PF, axes, R
         Nc = (0.0, 0.0, 0.0)
         for j in range(3, -1, -1):
             fj = (f[j, 0], f[j, 1], f[j, 2])
-            Nj = _add(_add((n[j, 0], n[j, 1], n[j, 2]), _cr(_sub((pc[j, 0], pc[j, 1], pc[j, 2]), (pF[j, 0], pF[j, 1], pF[j, 2])), fj)), Nc)
+            Nj = add3(add3((n[j, 0], n[j, 1], n[j, 2]), cross3(sub3((pc[j, 0], pc[j, 1], pc[j, 2]), (pF[j, 0], pF[j, 1], pF[j, 2])), fj)), Nc)
             if j < 3:
-                Nj = _add(Nj, _cr((pF[j + 1, 0] - pF[j, 0], pF[j + 1, 1] - pF[j, 1], pF[j + 1, 2] - pF[j, 2]), Fc))
+                Nj = add3(Nj, cross3((pF[j + 1, 0] - pF[j, 0], pF[j + 1, 1] - pF[j, 1], pF[j + 1, 2] - pF[j, 2]), Fc))
             tau[4 * leg + j] = aW[j, 0] * Nj[0] + aW[j, 1] * Nj[1] + aW[j, 2] * Nj[2]
-            Fc, Nc = _add(fj, Fc), Nj
+            Fc, Nc = add3(fj, Fc), Nj
     return tau
 
 
@@ -294,10 +208,6 @@ class InverseDynamics(LeafSystem):
 
     def _compiled_constants(self) -> tuple:
         """Chain geometry and leg inertias of the controller plant for :func:`leg_inverse_dynamics`."""
-        from pydrake.multibody.tree import JointIndex
-
-        from .body import chain_constants
-
         plant = self._plant
         by_start = {}
         for i in range(plant.num_joints()):

@@ -1,7 +1,7 @@
 """What ``walker tune`` minimises: the paper's walking cost and two cheap objectives.
 
 An :class:`Objective` knows its scenario schema (a typed dataclass of
-:mod:`walker.scenario`), its named parameter groups and how to evaluate one scenario::
+:mod:`walker.model.scenario`), its named parameter groups and how to evaluate one scenario::
 
     objective.evaluate(scenario) -> EvalResult(cost, fell, fall_time, info)
 
@@ -10,9 +10,9 @@ nothing but its (typed, YAML-able) cost configuration ``objective.config``. The
 registry :data:`OBJECTIVES` maps a name to its class:
 
 * ``walking`` (:class:`WalkingObjective`) -- paper eq. 22-23, on
-  ``walker.experiments.walking`` (imported lazily; its contract is in the class docstring);
+  ``walker.studies.walking`` (imported lazily; its contract is in the class docstring);
 * ``reach`` (:class:`ReachObjective`) -- nRMSE of a short fixed-trunk reaching study
-  (:mod:`walker.experiments.reaching`): a real Drake simulation of about a second, for tests
+  (:mod:`walker.studies.reaching`): a real Drake simulation of about a second, for tests
   and throughput benchmarks;
 * ``quadratic`` (:class:`QuadraticObjective`) -- an analytic bowl with a known optimum and
   scripted faults (raise, NaN, hang, freeze, worker exit), no Drake.
@@ -37,8 +37,8 @@ from dataclasses import field as dc_field
 
 import numpy as np
 
-from .params import DATA_DIR
-from .scenario import field
+from ..model.scenario import field
+from ..studies.gait_analysis import human_reference_stride, mean_stride
 
 #: paper eq. 22 normalisation constant c₀
 C0 = 1e3
@@ -109,33 +109,6 @@ def paper_cost(fell: bool, fall_distance: float, marker_samples, *, c0: float = 
     p = np.asarray(marker_samples, float).reshape(-1, len(MARKERS), 3)
     missing = max(int(intervals) - max(len(p) - 1, 0), 0)
     return float(c0 + d_steady(p, intervals, norm) + missing_interval_m * missing)
-
-
-def mean_stride(t, angles, heel_strikes, strides: int, samples: int = 100) -> np.ndarray:
-    """Mean of the last ``strides`` strides between consecutive heel strikes, each resampled
-    at ``samples`` points from 0 to 99 % of the stride: (samples, n_signals), or an empty
-    array if fewer than two heel strikes are inside ``t``."""
-    t = np.asarray(t, float)
-    angles = np.asarray(angles, float).reshape(len(t), -1)
-    hs = np.asarray([h for h in np.asarray(heel_strikes, float).ravel() if t[0] <= h <= t[-1]])
-    if len(hs) < 2:
-        return np.zeros((0, angles.shape[1]))
-    hs = hs[-(strides + 1):]
-    curves = []
-    for a, b in zip(hs[:-1], hs[1:]):
-        tt = a + (b - a) * np.arange(samples) / samples
-        curves.append(np.column_stack([np.interp(tt, t, angles[:, k]) for k in range(angles.shape[1])]))
-    return np.mean(curves, axis=0)
-
-
-def human_reference_stride() -> np.ndarray:
-    """Mean human stride (100, 3): left hip, knee, ankle [rad, Geyer convention] from heel strike.
-
-    Columns 1-3 of ``walker/data/human_gait_kinematics.csv`` (MyoAssist, Apache-2.0;
-    ``walker/data/README.md``).
-    """
-    ref = np.loadtxt(DATA_DIR / "human_gait_kinematics.csv", delimiter=",")
-    return ref[:, 1:4]
 
 
 # ------------------------------------------------------------------ objective interface
@@ -289,8 +262,8 @@ class ReachObjective(Objective):
     """nRMSE between the realised and the planned movement of a fixed-trunk reaching study.
 
     The base scenario defaults to a 1-s, 1-Hz sinusoid (two movements). Joint nRMSE is
-    :func:`walker.analysis.joint_nrmse` over the whole trial, the ankle path nRMSE
-    :func:`walker.analysis.path_nrmse` per movement (mean). A run that diverges counts as a
+    :func:`walker.studies.analysis.joint_nrmse` over the whole trial, the ankle path nRMSE
+    :func:`walker.studies.analysis.path_nrmse` per movement (mean). A run that diverges counts as a
     fall at its divergence time: cost 2c₀ − t_diverged [s].
     """
 
@@ -303,13 +276,12 @@ class ReachObjective(Objective):
 
     @property
     def schema(self):
-        from .experiments.reaching import ReachScenario
+        from ..studies.reaching import ReachScenario  # lazy: Drake only where a reach objective runs
 
         return ReachScenario
 
     def prepare(self) -> None:
-        from . import diagrams  # noqa: F401
-        from .experiments import reaching  # noqa: F401
+        from ..studies import reaching  # noqa: F401  (lazy, as above: compile and import once per worker)
 
     def check(self, scenario) -> None:
         if scenario.study not in ("center-out", "sinusoid"):
@@ -317,9 +289,9 @@ class ReachObjective(Objective):
                              f"(--set study=sinusoid)")
 
     def evaluate(self, scenario) -> EvalResult:
-        from . import analysis
-        from .experiments import reaching as R
-        from .kinematics import ankle_positions
+        from ..body.kinematics import ankle_positions
+        from ..studies import analysis
+        from ..studies import reaching as R  # lazy, as above
 
         if scenario.study == "center-out":
             mv = R.center_out_movements(scenario)
@@ -363,7 +335,7 @@ class WalkingCost:
       penalised although it is still up at the end of the evaluation;
     * gait: ``z_cadence² + z_stance²``, the squared distances of the steady-state cadence and
       stance fraction from the human means in human SDs (``HUMAN`` of
-      ``walker.experiments.walking``: 114.7 ± 5.6 steps/min, 0.603 ± 0.011); a gait too short to
+      ``walker.studies.walking``: 114.7 ± 5.6 steps/min, 0.603 ± 0.011); a gait too short to
       measure counts as :data:`GAIT_MISSING_Z` SDs off in both.
     """
 
@@ -389,7 +361,7 @@ class WalkingCost:
 GAIT_MISSING_Z = 10.0
 
 #: fallback groups of the walking objective (dotted prefixes of WalkScenario fields), used
-#: when ``walker.experiments.walking`` defines neither ``TUNING_GROUPS`` nor ``PARAM_GROUPS``
+#: when ``walker.studies.walking`` defines neither ``TUNING_GROUPS`` nor ``PARAM_GROUPS``
 WALK_GROUPS = {"stance_reflexes": ("stance",), "balance": ("balance",), "targets": ("targets",)}
 
 
@@ -412,9 +384,9 @@ def walking_groups(walking) -> dict:
 class WalkingObjective(Objective):
     """The paper's tuning cost on a walking simulation (eq. 22-23).
 
-    Contract with ``walker.experiments.walking`` (imported when first needed):
+    Contract with ``walker.studies.walking`` (imported when first needed):
 
-    * ``WalkScenario`` -- a typed scenario dataclass (:mod:`walker.scenario` ``field``\\ s with
+    * ``WalkScenario`` -- a typed scenario dataclass (:mod:`walker.model.scenario` ``field``\\ s with
       ``range``) that round-trips through ``dump_scenario``/``load_scenario`` (candidates travel
       to the workers as YAML text); the groups ``--params`` accepts come from
       :func:`walking_groups` (``PARAM_GROUPS`` of the module: basis, stance_reflexes, …);
@@ -434,7 +406,7 @@ class WalkingObjective(Objective):
     """
 
     name = "walking"
-    description = "paper eq. 22-23 on a walking simulation (walker.experiments.walking)"
+    description = "paper eq. 22-23 on a walking simulation (walker.studies.walking)"
     Config = WalkingCost
     #: the start is the authors' optimum; a gain's range is (0, 10 x nominal), so 0.05 of the
     #: range is about half the nominal value
@@ -571,9 +543,9 @@ def _need(res: dict, key: str, term: str):
 
 def _walking_module():
     try:
-        from .experiments import walking
+        from ..studies import walking  # lazy: the quadratic objective's workers never import Drake
     except ImportError as e:
-        raise ImportError(f"the walking objective needs walker.experiments.walking (WalkScenario, simulate_walk): {e}") from e
+        raise ImportError(f"the walking objective needs walker.studies.walking (WalkScenario, simulate_walk): {e}") from e
     return walking
 
 

@@ -86,9 +86,9 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from .reporting import jsonable as _jsonable
+from ..model.scenario import ScenarioError, dump_scenario, load_scenario, validate
+from ..studies.reporting import jsonable as _jsonable
 from .objectives import OBJECTIVES, EvalResult, Objective
-from .scenario import ScenarioError, dump_scenario, load_scenario, validate
 
 DEFAULT_GENERATIONS = 100
 DEFAULT_SIGMA = 0.2
@@ -932,7 +932,7 @@ def tune(out_dir, objective="walking", *, scenario=None, overrides=(), params=No
     """Run (or, with ``resume``, continue) a CMA-ES tuning run in ``out_dir``.
 
     Args:
-        objective: a name in :data:`walker.objectives.OBJECTIVES` or an :class:`Objective`
+        objective: a name in :data:`walker.tuning.objectives.OBJECTIVES` or an :class:`Objective`
             (None on resume: the stored one).
         scenario: base scenario: a YAML file or text, a schema instance, or None (the schema
             defaults plus ``objective.default_overrides``); ``overrides``: ``"key=value"``.
