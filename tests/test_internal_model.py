@@ -135,8 +135,8 @@ def test_inverse_dynamics_base_state_matches_drake_pose_setters(inv_dyn):
     from pydrake.multibody.math import SpatialVelocity
 
     base = np.array([0.1, 1.3, -0.05, 1.2, 0.1, -0.2, 0.03, -0.02, 0.1, -0.01, 0.02, -0.17])
-    inv_dyn._base_key = None
-    inv_dyn._set_base(base)
+    scratch = inv_dyn._new_scratch()
+    inv_dyn._set_base(scratch, base)
     plant = inv_dyn._plant
     plant_ctx = plant.CreateDefaultContext()
     a, b, c = base[9:]
@@ -146,12 +146,12 @@ def test_inverse_dynamics_base_state_matches_drake_pose_setters(inv_dyn):
     plant.SetFreeBodySpatialVelocity(plant_ctx, inv_dyn._trunk, SpatialVelocity(Rwm @ base[6:9], Rwm @ base[3:6]))
     x_ref = plant.GetPositionsAndVelocities(plant_ctx)
     fl = slice(inv_dyn._iq, inv_dyn._iq + 7)
-    q_ref, q_got = x_ref[fl], inv_dyn._x[fl]
+    q_ref, q_got = x_ref[fl], scratch["x"][fl]
     q_got = q_got if np.dot(q_ref[:4], q_got[:4]) > 0 else np.concatenate([-q_got[:4], q_got[4:]])
     np.testing.assert_allclose(q_got, q_ref, atol=1e-12)
     nq = plant.num_positions()
     fv = slice(nq + inv_dyn._iv, nq + inv_dyn._iv + 6)
-    np.testing.assert_allclose(inv_dyn._x[fv], x_ref[fv], atol=1e-12)
+    np.testing.assert_allclose(scratch["x"][fv], x_ref[fv], atol=1e-12)
 
 
 @pytest.mark.parametrize("method", ["compiled", "drake"])
@@ -168,9 +168,11 @@ def test_inverse_dynamics_equals_drakes_with_gravity_force_elements(method):
     for _ in range(5):
         base = np.concatenate([[0.1, 1.3, -0.05], rng.normal(0, 1, 3), rng.normal(0, 1, 3), rng.normal(0, 0.3, 3)])
         q, qd, qdd = initial_joint_angles() + rng.normal(0, 0.3, 8), rng.normal(0, 3, 8), rng.normal(0, 50, 8)
-        tau = inv_dyn.torque(q, qd, base, qdd)
+        scratch = inv_dyn._new_scratch()
+        tau = inv_dyn._torque(scratch, np.concatenate([q, qd]), base, qdd)
+        np.testing.assert_array_equal(tau, inv_dyn.torque(q, qd, base, qdd))  # the plain-function form
         ctx = plant.CreateDefaultContext()
-        plant.SetPositionsAndVelocities(ctx, inv_dyn._x)  # the state the block has just written
+        plant.SetPositionsAndVelocities(ctx, scratch["x"])  # the state the block has just written
         vdot = np.zeros(plant.num_velocities())
         vdot[inv_dyn._vi] = qdd
         forces = MultibodyForces(plant)

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from pydrake.systems.framework import LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from ..body.kinematics import FOOT_ROWS, chain_kinematics
 from ..body.plant import FOOT_CONTACT_POINTS, Body
@@ -66,7 +67,6 @@ class ContactSensor(LeafSystem):
     def __init__(self, body: Body):
         super().__init__()
         self._plant = body.plant
-        self._ctx = body.plant.CreateDefaultContext()
         self._nq = body.plant.num_positions()
         self._feet = tuple(body.foot_frames[leg] for leg in LEGS)
         self._chain = None if body.fixed_trunk else body.chain_constants()
@@ -74,26 +74,38 @@ class ContactSensor(LeafSystem):
         self.radius = float(raw()["body"]["foot"]["contact_sphere"]["radius_m"])
         self._ground = float(raw()["contact"]["ground_top_y_m"])
         self.state_port = self.DeclareVectorInputPort("state", body.num_plant_states)
+        # a fixed-trunk body has no compiled chain: Drake's kinematics on a plant context kept in a
+        # cache entry of each Context (scratch, no prerequisites), never shared between simulators
+        self._plant_context = None if self._chain is not None else self.DeclareCacheEntry(
+            "scratch: plant context for the foot poses",
+            ValueProducer(allocate=lambda: AbstractValue.Make(self._plant.CreateDefaultContext()),
+                          calc=lambda context, value: None),
+            prerequisites_of_calc={self.nothing_ticket()},
+        )
         self.contact_port = self.DeclareVectorOutputPort("contact", 2, self._CalcContact)
 
-    def sphere_heights(self, x) -> np.ndarray:
+    def sphere_heights(self, x, plant_context=None) -> np.ndarray:
         """2×4 sphere-centre heights above the ground [m] (model y) for plant state ``x``
-        (compiled kinematics, :func:`walker.sensors.contact.foot_sphere_heights`)."""
+        (compiled kinematics, :func:`foot_sphere_heights`; Drake's for a fixed trunk)."""
         if self._chain is None:
-            return self.sphere_heights_drake(x)
+            return self.sphere_heights_drake(x, plant_context)
         return foot_sphere_heights(np.asarray(x, float), *self._chain, self._points, self._ground)
 
-    def sphere_heights_drake(self, x) -> np.ndarray:
-        """:meth:`sphere_heights` with Drake's kinematics on a private plant context (reference)."""
-        self._plant.SetPositions(self._ctx, np.asarray(x)[: self._nq])
-        XL, XR = (f.CalcPoseInWorld(self._ctx) for f in self._feet)
+    def sphere_heights_drake(self, x, plant_context=None) -> np.ndarray:
+        """:meth:`sphere_heights` with Drake's kinematics (reference) on ``plant_context``, a
+        context of the body's plant used as scratch (default: a fresh one)."""
+        ctx = self._plant.CreateDefaultContext() if plant_context is None else plant_context
+        self._plant.SetPositions(ctx, np.asarray(x)[: self._nq])
+        XL, XR = (f.CalcPoseInWorld(ctx) for f in self._feet)
         # Drake world z = model y (body.R_WM)
         return sphere_heights_kernel(XL.rotation().matrix(), XL.translation(), XR.rotation().matrix(), XR.translation(),
                                      self._points, self._ground)
 
-    def flags(self, x) -> np.ndarray:
+    def flags(self, x, plant_context=None) -> np.ndarray:
         """[left, right] contact flags for plant state ``x``."""
-        return contact_flags_of(self.sphere_heights(x), self.radius)
+        return contact_flags_of(self.sphere_heights(x, plant_context), self.radius)
 
     def _CalcContact(self, context, output):
-        output.SetFromVector(self.flags(self.state_port.Eval(context)))
+        scratch = (None if self._plant_context is None
+                   else self._plant_context.get_mutable_cache_entry_value(context).GetMutableValueOrThrow())
+        output.SetFromVector(self.flags(self.state_port.Eval(context), scratch))

@@ -172,7 +172,7 @@ class Vestibular(LeafSystem):
     """The "Vestibular System" of MODEL_SPEC §2.10: raw (unfiltered, undelayed) sensors.
 
     Input ``state`` (nq + nv): the plant state of a FLOATING-trunk :class:`Body`.
-    Kinematics on a private plant context; formulas of :mod:`walker.sensors.vestibular`.
+    Compiled kinematics of the plant state (stateless); formulas of :mod:`walker.sensors.vestibular`.
 
     Outputs (model axes, m, m/s, rad, rad/s; direct feedthrough from ``state``):
 
@@ -197,7 +197,6 @@ class Vestibular(LeafSystem):
         _require_floating(body, "Vestibular")
         self._body = body
         self._plant = body.plant
-        self._ctx = body.plant.CreateDefaultContext()
         self._R_MW = np.ascontiguousarray(R_WM.matrix().T)
         self._hips = tuple(body.thigh_frames[leg] for leg in LEGS)
         self._ankles = tuple(body.foot_frames[leg] for leg in LEGS)
@@ -220,7 +219,7 @@ class Vestibular(LeafSystem):
             prerequisites_of_calc=from_cache,
         )
         self.trunk_pitch_roll_raw_port = self.DeclareVectorOutputPort(
-            "trunk_pitch_roll_raw", 2, lambda c, o: o.SetFromVector(self._raw(c)[9:11]), prerequisites_of_calc=from_cache
+            "trunk_pitch_roll_raw", 2, lambda c, o: o.SetFromVector(self._raw(c)[TRUNK_ROT_SAG : TRUNK_ROT_LAT + 1]), prerequisites_of_calc=from_cache
         )
         self.world_sensors_raw_port = self.DeclareVectorOutputPort(
             "world_sensors_raw", N_WORLD, lambda c, o: o.SetFromVector(self._raw(c)[N_BODY_RAW:]),
@@ -236,8 +235,10 @@ class Vestibular(LeafSystem):
         return vestibular_kernel(np.asarray(x, float), *self._chain, self._R_MW)
 
     def sensors_drake(self, x) -> np.ndarray:
-        """:meth:`sensors` with Drake's kinematics on a private plant context (reference)."""
-        plant, ctx = self._plant, self._ctx
+        """:meth:`sensors` with Drake's kinematics on a fresh plant context (reference; not what the
+        block evaluates, so it keeps no plant context of its own)."""
+        plant = self._plant
+        ctx = plant.CreateDefaultContext()
         plant.SetPositionsAndVelocities(ctx, x)
         trunk = self._body.trunk
         X_WT = trunk.EvalPoseInWorld(ctx)

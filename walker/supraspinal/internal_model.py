@@ -19,7 +19,8 @@ import numpy as np
 from numba import njit
 from pydrake.math import RotationMatrix
 from pydrake.multibody.tree import JointIndex, MultibodyForces
-from pydrake.systems.framework import LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from ..body.kinematics import (add3, axis_rotation, cross3, mat3_into, mat_t_vec, mat_vec, quaternion_rotation, scale3,
                                sub3)
@@ -182,29 +183,42 @@ class InverseDynamics(LeafSystem):
             raise ValueError(f"inverse dynamics method must be 'compiled' or 'drake', got {method!r}")
         self.method = method
         self._plant = controller_plant
-        self._ctx = controller_plant.CreateDefaultContext()
         self._qi = np.asarray(q_joint_index, np.int64)
         self._vi = np.asarray(v_joint_index, np.int64)
         self._trunk = trunk_body
         self._R_WM = R_WM
-        self._forces = MultibodyForces(controller_plant)  # stays zero
-        self._vdot = np.zeros(controller_plant.num_velocities())
+        self._forces = MultibodyForces(controller_plant)  # stays zero (read only)
         self._iv = trunk_body.floating_velocities_start_in_v()
         # Gravity as an upward base acceleration: in a uniform field, M(v̇ + v̇_g) + C with the
         # trunk's translational acceleration v̇_g = −g (all joints and the trunk's rotation
         # unaccelerated) equals M v̇ + C − τ_g, the inverse dynamics with gravity, so no force
         # elements need evaluating (the controller plant has none besides gravity).
-        self._vdot[self._iv + 3 : self._iv + 6] = -np.asarray(controller_plant.gravity_field().gravity_vector())
+        self._vdot0 = np.zeros(controller_plant.num_velocities())
+        self._vdot0[self._iv + 3 : self._iv + 6] = -np.asarray(controller_plant.gravity_field().gravity_vector())
+        self._vdot0.setflags(write=False)
         self._nq = controller_plant.num_positions()
-        self._base_key = None
         self._R_WM_np = np.ascontiguousarray(R_WM.matrix())
         self._iq = trunk_body.floating_positions_start()
-        self._x = controller_plant.GetPositionsAndVelocities(self._ctx).copy()
+        self._x0 = controller_plant.GetPositionsAndVelocities(controller_plant.CreateDefaultContext()).copy()
+        self._x0.setflags(write=False)
         self._rnea = self._compiled_constants() if method == "compiled" else None
+        # Scratch (the controller plant's state vector, v̇, the last base state written, and for
+        # the "drake" method a controller-plant context) lives in a cache entry of each Context,
+        # as in Drake's InverseDynamics: two simulators of one diagram never share it. No
+        # prerequisites: it is allocated once per Context and rewritten by every evaluation.
+        self._scratch = self.DeclareCacheEntry(
+            "scratch: controller-plant state, v̇, last base state, plant context",
+            ValueProducer(allocate=lambda: AbstractValue.Make(self._new_scratch()), calc=lambda context, value: None),
+            prerequisites_of_calc={self.nothing_ticket()},
+        )
         self.joint_state_port = self.DeclareVectorInputPort("joint_state", 2 * N_JOINTS)
         self.base_state_port = self.DeclareVectorInputPort("base_state", 12)
         self.desired_acceleration_port = self.DeclareVectorInputPort("desired_acceleration", N_JOINTS)
         self.joint_torque_port = self.DeclareVectorOutputPort("joint_torque", N_JOINTS, self._CalcTorque)
+
+    def _new_scratch(self) -> dict:
+        return {"x": self._x0.copy(), "vdot": self._vdot0.copy(), "base_key": None,
+                "plant_context": self._plant.CreateDefaultContext() if self.method == "drake" else None}
 
     def _compiled_constants(self) -> tuple:
         """Chain geometry and leg inertias of the controller plant for :func:`leg_inverse_dynamics`."""
@@ -222,33 +236,36 @@ class InverseDynamics(LeafSystem):
             mass[k], com[k] = M.get_mass(), M.get_com()
             I_com[k] = M.Shift(M.get_com()).CalcRotationalInertia().CopyToFullMatrix3()
         qd_index = (self._nq + self._vi).astype(np.int64)
-        a_trunk = self._vdot[self._iv + 3 : self._iv + 6].copy()  # −g: gravity as base acceleration
+        a_trunk = self._vdot0[self._iv + 3 : self._iv + 6].copy()  # −g: gravity as base acceleration
         iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB = chain
         return (iq, iv, q_index, qd_index, R_PF, p_PF, axes, R_MB, p_MB, mass, com, I_com, a_trunk)
 
-    def _set_base(self, base12) -> None:
-        """Pose and velocity of the trunk (base) in the controller plant's state vector."""
+    def _set_base(self, scratch: dict, base12) -> None:
+        """Pose and velocity of the trunk (base) in the scratch state vector (skipped if unchanged)."""
         key = base12.tobytes()
-        if key == self._base_key:
+        if key == scratch["base_key"]:
             return
-        _base_state_into(self._x, base12, self._R_WM_np, self._iq, self._nq + self._iv)
-        self._base_key = key
+        _base_state_into(scratch["x"], base12, self._R_WM_np, self._iq, self._nq + self._iv)
+        scratch["base_key"] = key
 
     def torque(self, q8, qd8, base12, qdd8) -> np.ndarray:
-        """Plain-function form of the block (same computation as the output port)."""
-        return self._torque(np.concatenate([q8, qd8]), np.asarray(base12, float), np.asarray(qdd8, float))
+        """Plain-function form of the block (same computation as the output port, own scratch)."""
+        return self._torque(self._new_scratch(), np.concatenate([q8, qd8]), np.asarray(base12, float),
+                            np.asarray(qdd8, float))
 
-    def _torque(self, joint_state, base12, qdd8) -> np.ndarray:
-        plant, ctx = self._plant, self._ctx
-        self._set_base(base12)
-        _scatter_joints(self._x, self._vdot, joint_state, qdd8, self._qi, self._nq + self._vi, self._vi)
+    def _torque(self, scratch: dict, joint_state, base12, qdd8) -> np.ndarray:
+        x, vdot = scratch["x"], scratch["vdot"]
+        self._set_base(scratch, base12)
+        _scatter_joints(x, vdot, joint_state, qdd8, self._qi, self._nq + self._vi, self._vi)
         if self._rnea is not None:
-            return leg_inverse_dynamics(self._x, qdd8, *self._rnea)
-        plant.SetPositionsAndVelocities(ctx, self._x)
-        return _gather(plant.CalcInverseDynamics(ctx, self._vdot, self._forces), self._vi)
+            return leg_inverse_dynamics(x, qdd8, *self._rnea)
+        ctx = scratch["plant_context"]
+        self._plant.SetPositionsAndVelocities(ctx, x)
+        return _gather(self._plant.CalcInverseDynamics(ctx, vdot, self._forces), self._vi)
 
     def _CalcTorque(self, context, output):
-        output.SetFromVector(self._torque(self.joint_state_port.Eval(context), self.base_state_port.Eval(context),
+        scratch = self._scratch.get_mutable_cache_entry_value(context).GetMutableValueOrThrow()
+        output.SetFromVector(self._torque(scratch, self.joint_state_port.Eval(context), self.base_state_port.Eval(context),
                                           self.desired_acceleration_port.Eval(context)))
 
 
