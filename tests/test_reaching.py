@@ -148,7 +148,8 @@ def test_diverging_run_stops_cleanly_and_reports_why():
     scn, mv = _short_centre_out(1)
     bad = R.Movements(mv.q_start, np.full((1, 4), np.nan), mv.durations[:1])
     res = R.simulate(scn, bad, chunk=0.05)
-    assert res["status"] == "diverged" and "non-finite" in res["reason"]
+    # NaN targets: the leg is thrown out of its range (caught at that step) before the state turns NaN
+    assert res["status"] == "diverged" and ("non-finite" in res["reason"] or "outside its range" in res["reason"])
     assert len(res["t"]) > 0 and res["sim_s"] < 0.5
 
 

@@ -7,13 +7,16 @@ import time
 from collections import Counter
 from pathlib import Path
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from walker import cli
+from walker.model.scenario import load_scenario
+from walker.studies.walking import WalkResult
 from walker.tuning.objectives import (C0, MARKERS, QUADRATIC_OPTIMUM, QuadraticObjective, QuadraticScenario, ReachObjective,
                                WalkingObjective, WalkingCost, d_steady, mean_stride, paper_cost)
-from walker.model.scenario import load_scenario
 from walker.tuning.run import ParameterSpace, TuningError, read_evaluations, tune
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -68,16 +71,16 @@ def test_walking_objective_cost_of_a_simulate_walk_result():
     obj = WalkingObjective()
     v = np.zeros((7, 3))
     v[5] = [0.02, 0.0, 0.0]
-    steady = {"fell": False, "fall_time_s": None, "distance_m": 24.0, "markers_at_left_heel_strikes": _walk(10, v)}
+    steady = WalkResult(fell=False, fall_time_s=None, distance_m=24.0, markers_at_left_heel_strikes=_walk(10, v))
     r = obj.cost_of(steady)
     assert (r.cost, r.fell, r.fall_time) == (pytest.approx(C0 + 0.06), False, None)
     assert r.info["d_steady_m"] == pytest.approx(0.06)
-    fell = {"fell": True, "fall_time_s": 6.7, "distance_m": 5.0, "markers_at_left_heel_strikes": _walk(3)}
+    fell = WalkResult(fell=True, fall_time_s=6.7, distance_m=5.0, markers_at_left_heel_strikes=_walk(3))
     r = obj.cost_of(fell)
     assert (r.cost, r.fell, r.fall_time) == (2 * C0 - 5.0, True, 6.7)
     # optional terms, non-fall branch only
     obj = WalkingObjective(WalkingCost(speed_weight=10.0, target_speed_m_s=1.2, effort_weight=2.0))
-    r = obj.cost_of({**steady, "duration_s": 20.0, "activation": np.full((50, 22), 0.5)})
+    r = obj.cost_of(replace(steady, duration_s=20.0, stimulation=np.full((50, 22), 0.5)))
     assert r.cost == pytest.approx(C0 + 0.06 + 10.0 * (1.2 - 1.2) ** 2 + 2.0 * 0.25)
     assert obj.cost_of(fell).cost == 2 * C0 - 5.0
     with pytest.raises(KeyError, match="duration_s"):
@@ -94,9 +97,10 @@ def test_walking_objective_cost_of_a_simulate_walk_result():
     stride = mean_stride(t, q[:, [0, 2, 3]], [0.0, 1.0, 2.0, 3.0], strides=3)
     np.testing.assert_allclose(stride, ref, atol=1e-9)
     obj = WalkingObjective(WalkingCost(tracking_weight=100.0))
-    r = obj.cost_of({**steady, "t": t, "joint_angles": q, "left_heel_strike_times_s": [0.0, 1.0, 2.0, 3.0]})
+    r = obj.cost_of(replace(steady, t=t, plant_state=q, q_joint_index=np.arange(8), left_heel_strike_times_s=[0.0, 1.0, 2.0, 3.0]))
     assert r.info["tracking_rmse_rad"] < 1e-9 and r.cost == pytest.approx(C0 + 0.06)
-    r = obj.cost_of({**steady, "t": t, "joint_angles": q + 0.1, "left_heel_strike_times_s": [0.0, 1.0, 2.0, 3.0]})
+    r = obj.cost_of(replace(steady, t=t, plant_state=q + 0.1, q_joint_index=np.arange(8),
+                            left_heel_strike_times_s=[0.0, 1.0, 2.0, 3.0]))
     assert r.info["tracking_rmse_rad"] == pytest.approx(0.1) and r.cost == pytest.approx(C0 + 0.06 + 10.0)
 
 
@@ -108,8 +112,8 @@ def test_gait_term_and_several_starts(monkeypatch):
     from walker.tuning.objectives import GAIT_MISSING_Z, EvalResult, combine_starts
 
     v = np.zeros((7, 3))
-    steady = {"fell": False, "fall_time_s": None, "distance_m": 24.0, "markers_at_left_heel_strikes": _walk(10, v),
-              "duration_s": 20.0}
+    steady = WalkResult(fell=False, fall_time_s=None, distance_m=24.0, markers_at_left_heel_strikes=_walk(10, v),
+                        duration_s=20.0)
     measured = {"cadence_steps_per_min": 126.0, "stance_fraction": 0.58}
     monkeypatch.setattr(W, "analyse_gait", lambda res, after: dict(measured))
     obj = WalkingObjective(WalkingCost(gait_weight=0.5))
@@ -128,7 +132,7 @@ def test_gait_term_and_several_starts(monkeypatch):
     m = _walk(4, v)
     m[-1, 3] = m[-2, 3] + [1.1, 0.0, 0.0]
     r = WalkingObjective(WalkingCost(end_speed_weight=20.0, target_speed_m_s=1.3)).cost_of(
-        {**steady, "markers_at_left_heel_strikes": m, "left_heel_strike_times_s": [0.0, 1.0, 2.0, 3.0]})
+        replace(steady, markers_at_left_heel_strikes=m, left_heel_strike_times_s=[0.0, 1.0, 2.0, 3.0]))
     assert r.info["end_speed_m_s"] == pytest.approx(1.1)
     assert r.info["end_speed_term"] == pytest.approx(20.0 * 0.2 ** 2)
 

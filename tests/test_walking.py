@@ -66,19 +66,17 @@ def short_walk():
 
 def test_short_walk_keeps_the_trunk_up_and_alternates_steps(short_walk):
     res = short_walk
-    assert not res["fell"], res["fall_reason"]
-    x = res["plant_state"]
-    iq = res["body"].trunk.floating_positions_start()
-    height = x[:, iq + 6]  # Drake z = model y
+    assert not res.fell, res.fall_reason
+    height = res.trunk_position[:, 1]  # model y
     assert height.min() > 1.25  # trunk COM starts at 1.325 m
-    left, right = (G.heel_strike_indices(res["contact"][:, k], res["log_period_s"]) for k in (0, 1))
+    left, right = (G.heel_strike_indices(res.contact[:, k], res.log_period_s) for k in (0, 1))
     events = sorted([(i, "L") for i in left] + [(i, "R") for i in right])
     # after the initial right-foot settling, strikes alternate
-    legs = [leg for _, leg in events if res["t"][_] > 0.3]
+    legs = [leg for _, leg in events if res.t[_] > 0.3]
     assert len(legs) >= 4 and all(a != b for a, b in zip(legs, legs[1:])), legs
     # the model keeps walking at a human speed (1.1–1.5 m/s over 10 s)
-    assert 11.0 < res["distance_m"] < 15.0, res["distance_m"]
-    assert res["markers_at_left_heel_strikes"].shape[1:] == (7, 3)
+    assert 11.0 < res.distance_m < 15.0, res.distance_m
+    assert res.markers_at_left_heel_strikes.shape[1:] == (7, 3)
 
 
 def yaml_params(folder):
@@ -119,6 +117,20 @@ def test_a_walk_that_reaches_the_end_of_the_ground_stops_without_a_fall(monkeypa
     monkeypatch.setattr(W, "GROUND_HALF_EXTENT_M", 4.0)
     overrides = list(W.load_params_file(W.DEFAULT_PARAM_SET).items())
     res = W.simulate_walk(load_scenario(W.WalkScenario, None, ["duration_s=5"] + overrides))
-    assert not res["fell"] and res["fall_reason"] is None
-    assert res["stop_reason"].startswith("reached the edge of the ground")
-    assert 1.0 < res["duration_s"] < 3.0  # 2 m (4 m minus the 2-m margin) at ~1.2 m/s
+    assert not res.fell and res.fall_reason is None
+    assert res.stop_reason.startswith("reached the edge of the ground")
+    assert 1.0 < res.duration_s < 3.0  # 2 m (4 m minus the 2-m margin) at ~1.2 m/s
+
+
+def test_a_fall_ends_the_walk_at_the_step_it_happens():
+    """Without the stance-leg force reflexes of M1 (G_GLU = G_VAS = G_SOL = 0) the knee buckles and the
+    trunk drops below the 1-m stop height of MODEL_SPEC §2.8 within half a second. The simulator's
+    monitor checks every step: every logged sample before the stop is still above 1 m, and the run
+    ends one period after the last of them."""
+    scn = load_scenario(W.WalkScenario, None, ["duration_s=2.0", "params.G_VAS=0.0", "params.G_SOL=0.0", "params.G_GLU=0.0"])
+    res = W.simulate_walk(scn)
+    assert res.fell and res.fall_reason.startswith("trunk height") and res.stop_reason is None
+    assert 0.2 < res.fall_time_s < 1.0
+    assert res.trunk_position[:, 1].min() > 1.0  # no sample below the stop height was logged
+    assert res.fall_time_s - res.t[-1] == pytest.approx(scn.period_s, abs=1e-9)
+    assert res.duration_s == res.fall_time_s

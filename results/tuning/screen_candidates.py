@@ -25,7 +25,7 @@ def walk(job):
     ov = [f"{k}={v}" for k, v in params.items()] + [f"duration_s={duration}", f"initial_speed_m_s={start}"] + list(extra)
     res = W.simulate_walk(load_scenario(W.WalkScenario, None, ov))
     g = W.analyse_gait(res, 4.0)
-    return {"run": name, "gen": gen, "idx": idx, "start": start, "fell": res["fell"], "t": round(res["duration_s"], 1),
+    return {"run": name, "gen": gen, "idx": idx, "start": start, "fell": res.fell, "t": round(res.duration_s, 1),
             "speed": g["speed_m_s"], "cadence": g["cadence_steps_per_min"], "stance": g["stance_fraction"],
             "double_support": g["double_support_fraction"]}
 

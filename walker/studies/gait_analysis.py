@@ -18,7 +18,9 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+from pydrake.systems.framework import DiagramBuilder
 
+from ..body.plant import add_body
 from ..model.params import DATA_DIR, LEGS, raw
 
 
@@ -50,6 +52,13 @@ def heel_strike_indices(contact_col, log_period: float) -> np.ndarray:
 
 
 _BALL = np.asarray(raw()["body"]["foot"]["marker_ball_in_frame_m"], float)
+
+
+@functools.lru_cache(maxsize=1)
+def kinematics_body():
+    """A floating-trunk :class:`walker.body.plant.Body` for kinematics of logged plant states (the
+    walking plant's state layout; built once per process, used only through fresh contexts)."""
+    return add_body(DiagramBuilder(), time_step=1e-3, fixed_trunk=False, ground=False)
 
 
 def markers_at(body, states: np.ndarray, idx) -> np.ndarray:
@@ -130,25 +139,23 @@ def human_reference_stride() -> np.ndarray:
     return _human_csv()[:, 1:4].copy()
 
 
-def analyse_gait(res: dict, steady_after: float) -> dict:
-    """Spatio-temporal measures, gait cycles and joint nRMSE against the human reference."""
-    t, x = res["t"], res["plant_state"]
-    body = res["body"]
-    q8 = x[:, body.q_joint_index]
-    contact = res["contact"]
-    hs = {leg: heel_strike_indices(contact[:, k], res["log_period_s"]) for k, leg in enumerate(LEGS)}
+def analyse_gait(res, steady_after: float) -> dict:
+    """Spatio-temporal measures, gait cycles and joint nRMSE against the human reference of a
+    :class:`walker.studies.walking.WalkResult` (its logs after ``steady_after`` [s])."""
+    t, x = res.t, res.plant_state
+    q8 = res.joint_angles
+    contact = res.contact
+    hs = {leg: heel_strike_indices(contact[:, k], res.log_period_s) for k, leg in enumerate(LEGS)}
     steady = {leg: v[t[v] >= steady_after] for leg, v in hs.items()}
     out = {"n_steps": int(len(hs["left"]) + len(hs["right"])), "steady_after_s": steady_after}
     all_hs = np.sort(np.concatenate([steady["left"], steady["right"]]))
-    # trunk COM in model axes from the floating base state (Drake world: x fwd, y left, z up)
-    iq = body.trunk.floating_positions_start()
-    p_T = np.column_stack([x[:, iq + 4], x[:, iq + 6], -x[:, iq + 5]])
+    p_T = res.trunk_position  # trunk COM, model axes
     if len(all_hs) >= 3 and len(steady["left"]) >= 2:
         t0, t1 = t[all_hs[0]], t[all_hs[-1]]
         d = p_T[all_hs[-1]] - p_T[all_hs[0]]
         out["speed_m_s"] = float(np.hypot(d[0], d[2]) / (t1 - t0))
         out["cadence_steps_per_min"] = float(60.0 * (len(all_hs) - 1) / (t1 - t0))
-        ank = markers_at(body, x, all_hs)[:, [1, 6], :]  # ankle R, ankle L
+        ank = markers_at(kinematics_body(), x, all_hs)[:, [1, 6], :]  # ankle R, ankle L
         left_set = set(steady["left"])
         heading = d[[0, 2]] / max(np.hypot(d[0], d[2]), 1e-9)
         lengths, widths = [], []

@@ -43,7 +43,7 @@ from ..supraspinal import minjerk
 from ..supraspinal.schedule import MovementSchedule
 from . import analysis, plots
 from .animation import write_replay
-from .reporting import advance_in_chunks, jsonable, progress_printer
+from .reporting import advance_monitored, jsonable, progress_printer
 
 STUDIES = ("center-out", "sinusoid", "random")
 
@@ -256,15 +256,12 @@ def random_movements(scn: ReachScenario, movement_time: float, index: int) -> Mo
     return Movements(initial_joint_angles(), tg, np.full(len(tg), movement_time), scn.settle_s)
 
 
-class SimulationDiverged(RuntimeError):
-    pass
-
-
 def simulate(scn: ReachScenario, mv: Movements, progress=None, chunk: float = 0.25) -> dict:
     """Run one movement sequence; returns the logged time series and a status.
 
-    Stops cleanly (status ``diverged`` with a reason) on NaN or a joint more than
-    0.5 rad outside its soft limits, and still returns what was logged.
+    Stops cleanly (status ``diverged`` with a reason) at the step where a joint angle turns
+    non-finite or lies more than 0.5 rad outside its soft limits (a simulator monitor), or on a
+    Drake divergence error, and still returns what was logged.
     """
     sched = make_schedule(mv, scn.leg, scn.hold_other_leg)
     fd = build_fixed_trunk(
@@ -278,10 +275,10 @@ def simulate(scn: ReachScenario, mv: Movements, progress=None, chunk: float = 0.
     sim.Initialize()
     jl = joint_limits()
     t_end = mv.end_time + 1e-9
-    pc = fd.plant.GetMyContextFromRoot(ctx)
 
-    def check(t):
-        q = fd.plant.GetPositions(pc)[fd.body.q_joint_index]
+    def check(root_context):
+        t = root_context.get_time()
+        q = fd.plant.GetPositions(fd.plant.GetMyContextFromRoot(root_context))[fd.body.q_joint_index]
         if not np.all(np.isfinite(q)):
             return f"non-finite joint angle at t = {t:.3f} s"
         bad = (q < jl.q_min - 0.5) | (q > jl.q_max + 0.5)
@@ -291,7 +288,7 @@ def simulate(scn: ReachScenario, mv: Movements, progress=None, chunk: float = 0.
         return None
 
     wall0 = _time.perf_counter()
-    reason = advance_in_chunks(sim, t_end, chunk, check, progress)
+    reason = advance_monitored(sim, t_end, check, progress, chunk)
     status = "completed" if reason is None else "diverged"
     wall = _time.perf_counter() - wall0
     logs = {name: lg.FindLog(ctx) for name, lg in fd.loggers.items()}

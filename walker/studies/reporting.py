@@ -1,10 +1,12 @@
-"""Small output helpers shared by the commands: JSON conversion and progress lines."""
+"""Helpers shared by the studies: a monitored run, JSON conversion and progress lines."""
 from __future__ import annotations
 
 import math
+import re
 import sys
 
 import numpy as np
+from pydrake.systems.framework import EventStatus
 
 
 def jsonable(x):
@@ -45,28 +47,52 @@ def progress_printer(label: str, step_fraction: float = 0.05, stream=None):
     return report
 
 
-#: errors that mean "the simulation diverged": Drake's NaN checks, a compiled kernel dividing by zero
-SIMULATION_ERRORS = (RuntimeError, ArithmeticError, ValueError)
+#: Drake's own messages for a run that diverged: a non-finite value caught by a Drake check
+#: ("Detected NaN in applied generalized force input port") or a contact solver that failed on
+#: such values. Any other exception is a bug and propagates.
+DRAKE_DIVERGENCE = re.compile(r"\bNaN\b|non-finite|not finite|failed to converge|solver failed", re.IGNORECASE)
 
 
-def advance_in_chunks(simulator, t_end: float, chunk: float, check=None, progress=None):
-    """Advance ``simulator`` to ``t_end`` in steps of ``chunk`` seconds; returns ``None`` or why it stopped.
+def is_divergence(error: BaseException) -> bool:
+    """Whether ``error`` is Drake's report of a diverged simulation (:data:`DRAKE_DIVERGENCE`)."""
+    return isinstance(error, RuntimeError) and DRAKE_DIVERGENCE.search(str(error)) is not None
 
-    After each chunk ``check(t)`` may return a reason (a string) to stop; a simulation error
-    (:data:`SIMULATION_ERRORS`) stops with its message. ``progress(t, t_end)`` is called after
-    every chunk that did not stop the run.
+
+def advance_monitored(simulator, t_end: float, check=None, progress=None, chunk: float = 0.05):
+    """Advance ``simulator`` to ``t_end``; returns ``None`` or why it stopped early.
+
+    ``check(root_context)`` runs as the simulator's monitor (``Simulator.set_monitor``) after every
+    step; a reason (a string) it returns ends the run at that step. A Drake divergence error
+    (:func:`is_divergence`) ends it with its message; any other exception propagates.
+    The simulator is advanced to every multiple of ``chunk`` seconds in turn, and
+    ``progress(t, t_end)`` is called at each of them.
     """
+    stop = {}
+    if check is not None:
+        def monitor(root_context):
+            reason = check(root_context)
+            if reason:
+                stop["reason"] = reason
+                return EventStatus.ReachedTermination(None, reason)
+            return EventStatus.Succeeded()
+
+        simulator.set_monitor(monitor)
     ctx = simulator.get_context()
     t = ctx.get_time()
-    while t < t_end - 1e-9:
-        t = min(t + chunk, t_end)
-        try:
-            simulator.AdvanceTo(t)
-        except SIMULATION_ERRORS as e:
-            return f"simulation stopped at t = {ctx.get_time():.3f} s: non-finite signal ({e})"
-        reason = check(t) if check is not None else None
-        if reason:
-            return reason
-        if progress is not None:
-            progress(t, t_end)
+    try:
+        while t < t_end - 1e-9:
+            t = min(t + chunk, t_end)
+            try:
+                simulator.AdvanceTo(t)
+            except RuntimeError as e:
+                if not is_divergence(e):
+                    raise
+                return f"simulation stopped at t = {ctx.get_time():.3f} s: non-finite signal ({e})"
+            if "reason" in stop:
+                return stop["reason"]
+            if progress is not None:
+                progress(t, t_end)
+    finally:
+        if check is not None:
+            simulator.clear_monitor()
     return None

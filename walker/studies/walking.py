@@ -19,13 +19,15 @@ import numpy as np
 import yaml
 from pydrake.systems.analysis import Simulator
 
+from ..body.kinematics import FOOT_ROWS, chain_kinematics
+from ..body.plant import FOOT_COM, failure_reason, world_to_model
 from ..diagrams import build_walker
 from ..model.params import DATA_DIR, LEGS, MUSCLE_NAMES, PARAM_GROUPS, PARAM_NAMES, ControllerParams, params_vector, raw
 from ..model.scenario import ScenarioError, dump_scenario, field
 from . import plots
 from .animation import write_replay
 from .gait_analysis import (CLINICAL, analyse_gait, clinical_angles, heel_strike_indices, human_reference, markers_at)
-from .reporting import advance_in_chunks, jsonable, progress_printer
+from .reporting import advance_monitored, jsonable, progress_printer
 
 
 PAPER = {
@@ -137,60 +139,117 @@ GROUND_HALF_EXTENT_M = 0.5 * float(min(raw()["contact"]["ground_brick_m"][0], ra
 EDGE_MARGIN_M = 2.0
 
 
-def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> dict:
-    """Run the walking diagram; the contract the tuner relies on.
+@dataclass(frozen=True)
+class WalkResult:
+    """What :func:`simulate_walk` returns; the contract the tuner relies on.
 
-    Returns a dict with ``fell`` (bool), ``fall_time_s`` (None or s), ``fall_reason``,
-    ``stop_reason`` (None, or why the walk ended early without a fall: the trunk came within
-    :data:`EDGE_MARGIN_M` of the edge of the spec's ground, ~160 s at 1.25 m/s),
-    ``distance_m`` (horizontal distance of the trunk COM from its start, the paper's
-    x_fall when fallen), ``markers_at_left_heel_strikes`` ((k, 7, 3): Ball_R, ankle_R,
-    hip_R, trunk COM, hip_L, Ball_L, ankle_L, model axes), the logs (``t``,
-    ``plant_state``, ``contact``, ``left_heel_strike_times_s``, ``fsm_state``, ``stimulation``, ``muscle_force``,
-    ``body_sensors``, ``target``, ``desired_acceleration``) and ``wall_s``.
-    A simulation error (NaN) ends the run as a fall with its message.
+    The logs are sampled every ``log_period_s`` (rows = samples ``t``): ``plant_state`` (T, nq + nv),
+    ``contact`` (T, 2) [left, right] ∈ {0, 1}, ``fsm_state`` (T, 1), ``stimulation`` and
+    ``muscle_force`` (T, 22), ``body_sensors`` (T, 13, slots of :mod:`walker.sensors.layout`),
+    ``target`` (T, 24), ``desired_acceleration`` (T, 8). A field the producer did not fill is
+    ``None`` (unit tests of the cost build partial results).
+    """
+
+    #: a stop condition of MODEL_SPEC §2.8 fired, or the simulation diverged
+    fell: bool = False
+    #: time of the fall [s] (the step at which it was detected), or None
+    fall_time_s: float | None = None
+    #: why it fell (the stop condition, or Drake's divergence message)
+    fall_reason: str | None = None
+    #: why the walk ended early without a fall (the trunk came within EDGE_MARGIN_M of the edge of
+    #: the spec's ground, ~160 s at 1.25 m/s), or None
+    stop_reason: str | None = None
+    #: simulated time [s]
+    duration_s: float | None = None
+    #: wall-clock time of the simulation [s]
+    wall_s: float | None = None
+    #: horizontal distance of the trunk COM from its start [m] (the paper's x_fall when fallen; the
+    #: last finite state's if the run diverged)
+    distance_m: float = 0.0
+    log_period_s: float = 1e-3
+    t: np.ndarray | None = None
+    plant_state: np.ndarray | None = None
+    contact: np.ndarray | None = None
+    fsm_state: np.ndarray | None = None
+    stimulation: np.ndarray | None = None
+    muscle_force: np.ndarray | None = None
+    body_sensors: np.ndarray | None = None
+    target: np.ndarray | None = None
+    desired_acceleration: np.ndarray | None = None
+    #: slots of the 8 joint angles (Geyer convention, :data:`walker.model.params.JOINT_NAMES`) in
+    #: ``plant_state``, and the first slot of the trunk's free-body positions [qw qx qy qz x y z]
+    q_joint_index: np.ndarray | None = None
+    trunk_positions_start: int | None = None
+    #: left heel strikes (:func:`walker.studies.gait_analysis.heel_strike_indices`) [s] and the
+    #: markers there ((k, 7, 3): Ball_R, ankle_R, hip_R, trunk COM, hip_L, Ball_L, ankle_L, model axes)
+    left_heel_strike_times_s: np.ndarray | None = None
+    markers_at_left_heel_strikes: np.ndarray | None = None
+
+    @property
+    def joint_angles(self) -> np.ndarray:
+        """(T, 8) joint angles [rad, Geyer convention]."""
+        return self.plant_state[:, self.q_joint_index]
+
+    @property
+    def trunk_position(self) -> np.ndarray:
+        """(T, 3) trunk COM [m], model axes (from Drake's world: x forward, y left, z up)."""
+        iq = self.trunk_positions_start
+        x = self.plant_state
+        return np.column_stack([x[:, iq + 4], x[:, iq + 6], -x[:, iq + 5]])
+
+
+def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> WalkResult:
+    """Run the walking diagram of ``scn`` and return its :class:`WalkResult`.
+
+    The stop conditions of MODEL_SPEC §2.8, the edge of the ground and a non-finite trunk
+    position are checked after every step (a simulator monitor): a fall ends the run at the step
+    it happens. A Drake divergence error ends the run as a fall with its message; any other error
+    propagates. ``progress(t, t_end)`` is called every ``chunk`` seconds.
     """
     wd, sim = make_simulator(scn)
     ctx = sim.get_mutable_context()
-    pc = wd.plant.GetMyContextFromRoot(ctx)
-    p0 = wd.body.trunk_position(pc)
+    p0 = wd.body.trunk_position(wd.plant.GetMyContextFromRoot(ctx))
     last = {"p": p0}
+    chain, q_index, (left_foot, right_foot) = wd.body.chain_constants(), np.asarray(wd.body.q_joint_index), FOOT_ROWS
 
-    def check(t):
-        # x_fall is where the trunk was at the last check that found the model still up: a state
-        # that diverges within one chunk can be finite but absurd (1e30 m) before it turns NaN
-        reason = wd.body.failure_reason(pc)
-        p_now = wd.body.trunk_position(pc)
-        if reason is None and np.all(np.isfinite(p_now)):
+    def check(root_context):
+        # every step: the stop conditions of §2.8 on the compiled kinematics of the plant state
+        # (a tenth of the cost of Drake's frame queries from Python); x_fall is where the trunk
+        # was at the last step that found the model still up
+        x = wd.plant.GetPositionsAndVelocities(wd.plant.GetMyContextFromRoot(root_context))
+        R, p, _, _ = chain_kinematics(x, *chain)
+        p_now = world_to_model(p[0])
+        if not np.all(np.isfinite(p_now)):
+            return f"simulation diverged at t = {root_context.get_time():.3f} s: non-finite trunk position"
+        reason = failure_reason(p_now, world_to_model(p[left_foot]),
+                                world_to_model(p[right_foot] + R[right_foot] @ FOOT_COM), x[q_index])
+        if reason is None:
             last["p"] = p_now
             edge = max(abs(p_now[0]), abs(p_now[2]))
             if edge > GROUND_HALF_EXTENT_M - EDGE_MARGIN_M:
-                last["edge"] = (f"reached the edge of the ground at t = {t:.2f} s: trunk {edge:.1f} m from the origin, "
-                                f"the {2 * GROUND_HALF_EXTENT_M:g} m ground brick of MODEL_SPEC §2.1 ends at {GROUND_HALF_EXTENT_M:g} m")
+                last["edge"] = (f"reached the edge of the ground at t = {root_context.get_time():.2f} s: trunk {edge:.1f} m "
+                                f"from the origin, the {2 * GROUND_HALF_EXTENT_M:g} m ground brick of MODEL_SPEC §2.1 ends at "
+                                f"{GROUND_HALF_EXTENT_M:g} m")
                 return last["edge"]
         return reason
 
     wall0 = _time.perf_counter()
-    reason = advance_in_chunks(sim, scn.duration_s, chunk, check, progress)
-    p_last = last["p"]
+    reason = advance_monitored(sim, scn.duration_s, check, progress, chunk)
     wall = _time.perf_counter() - wall0
-    out = {name: lg.FindLog(ctx).data().T.copy() for name, lg in wd.loggers.items()}
-    out["t"] = wd.loggers["plant_state"].FindLog(ctx).sample_times().copy()
+    logs = {name: lg.FindLog(ctx).data().T.copy() for name, lg in wd.loggers.items()}
+    t = wd.loggers["plant_state"].FindLog(ctx).sample_times().copy()
     t_end = float(ctx.get_time())
     stop_reason = last.get("edge")  # the walk ended without a fall
     fell = reason is not None and stop_reason is None
-    reason = None if stop_reason else reason
-    # a run that ends in NaN reports the distance of its last finite state
-    dist = float(np.hypot(p_last[0] - p0[0], p_last[2] - p0[2]))
-    out.update(
-        fell=fell, fall_time_s=t_end if fell else None, fall_reason=reason, stop_reason=stop_reason, duration_s=t_end,
-        wall_s=wall, distance_m=dist, body=wd.body,
+    p_last = last["p"] if fell else wd.body.trunk_position(wd.plant.GetMyContextFromRoot(ctx))
+    left = heel_strike_indices(logs["contact"][:, 0], scn.log_period_s)
+    return WalkResult(
+        fell=fell, fall_time_s=t_end if fell else None, fall_reason=None if stop_reason else reason, stop_reason=stop_reason,
+        duration_s=t_end, wall_s=wall, distance_m=float(np.hypot(p_last[0] - p0[0], p_last[2] - p0[2])),
+        log_period_s=scn.log_period_s, t=t, **logs, q_joint_index=np.asarray(wd.body.q_joint_index),
+        trunk_positions_start=int(wd.body.trunk.floating_positions_start()), left_heel_strike_times_s=t[left],
+        markers_at_left_heel_strikes=markers_at(wd.body, logs["plant_state"], left),
     )
-    out["log_period_s"] = scn.log_period_s
-    left = heel_strike_indices(out["contact"][:, 0], scn.log_period_s)
-    out["left_heel_strike_times_s"] = out["t"][left]
-    out["markers_at_left_heel_strikes"] = markers_at(wd.body, out["plant_state"], left)
-    return out
 
 
 # ------------------------------------------------------------------------ outputs
@@ -210,42 +269,41 @@ def run_walk(scn: WalkScenario, out_dir, *, replay: bool = True, quiet: bool = F
     out.mkdir(parents=True, exist_ok=True)
     dump_scenario(scn, out / "scenario.yaml")
     res = simulate_walk(scn, progress=None if quiet else progress_printer("walk"))
-    if res["fell"] and not quiet:
-        sys.stderr.write(f"\nfell at t = {res['fall_time_s']:.2f} s: {res['fall_reason']}\n")
-    if res["stop_reason"] and not quiet:
-        sys.stderr.write(f"\nstopped: {res['stop_reason']}\n")
-    gait = analyse_gait(res, min(scn.steady_after_s, 0.5 * res["duration_s"]))
+    if res.fell and not quiet:
+        sys.stderr.write(f"\nfell at t = {res.fall_time_s:.3f} s: {res.fall_reason}\n")
+    if res.stop_reason and not quiet:
+        sys.stderr.write(f"\nstopped: {res.stop_reason}\n")
+    gait = analyse_gait(res, min(scn.steady_after_s, 0.5 * res.duration_s))
     summary = {
-        "fell": res["fell"], "fall_time_s": res["fall_time_s"], "fall_reason": res["fall_reason"],
-        "stop_reason": res["stop_reason"],
-        "duration_s": res["duration_s"], "distance_m": res["distance_m"],
+        "fell": res.fell, "fall_time_s": res.fall_time_s, "fall_reason": res.fall_reason,
+        "stop_reason": res.stop_reason,
+        "duration_s": res.duration_s, "distance_m": res.distance_m,
         **{k: gait[k] for k in ("speed_m_s", "cadence_steps_per_min", "step_length_m", "step_width_m", "stance_fraction",
                                 "double_support_fraction", "n_steps", "joint_rmse_normalized", "n_cycles", "steady_after_s")},
         "human": {k: {"mean": m, "sd": sd} for k, (m, sd) in HUMAN.items()}, "paper": PAPER,
-        "wall_s": res["wall_s"], "realtime_factor": res["duration_s"] / max(res["wall_s"], 1e-9),
+        "wall_s": res.wall_s, "realtime_factor": res.duration_s / max(res.wall_s, 1e-9),
     }
     summary["human_range"] = human_range_check(summary)
     (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2))
-    t, x = res["t"], res["plant_state"]
-    body = res["body"]
-    q8 = x[:, body.q_joint_index]
+    t, x = res.t, res.plant_state
+    q8 = res.joint_angles
     gc = gait["gait_cycle"]
     if gc is not None:
         cols = ["percent"] + [f"{k}_deg_{s}" for k in CLINICAL for s in ("mean", "sd")]
         table = np.column_stack([gc["percent"]] + [c for k in CLINICAL for c in gc[k]])
         np.savetxt(out / "gait_cycle.csv", table, delimiter=",", header=",".join(cols), comments="", fmt="%.5f")
         plots.gait_cycle(out / "gait_cycle.png", gc, human_reference(), summary)
-    np.savez_compressed(out / "timeseries.npz", t=t, plant_state=x, q=q8, contact=res["contact"], fsm_state=res["fsm_state"],
-                        stimulation=res["stimulation"], muscle_force=res["muscle_force"], body_sensors=res["body_sensors"],
+    np.savez_compressed(out / "timeseries.npz", t=t, plant_state=x, q=q8, contact=res.contact, fsm_state=res.fsm_state,
+                        stimulation=res.stimulation, muscle_force=res.muscle_force, body_sensors=res.body_sensors,
                         muscle_names=np.array(MUSCLE_NAMES))
     ang = {f"{k}_{leg[0]}": v for leg in LEGS for k, v in clinical_angles(q8, leg).items()}
-    iq = body.trunk.floating_positions_start()
-    p_T = np.column_stack([x[:, iq + 4], x[:, iq + 6], -x[:, iq + 5]])
+    iq = res.trunk_positions_start
+    p_T = res.trunk_position
     header = ["t", "trunk_x", "trunk_y", "trunk_z", "contact_left", "contact_right"] + list(ang)
-    np.savetxt(out / "timeseries.csv", np.column_stack([t, p_T, res["contact"]] + list(ang.values())), delimiter=",",
+    np.savetxt(out / "timeseries.csv", np.column_stack([t, p_T, res.contact] + list(ang.values())), delimiter=",",
                header=",".join(header), comments="", fmt="%.6g")
     write_mot(out / "joint_angles.mot", t, ang)
-    plots.walking_timeseries(out / "timeseries.png", t, p_T, res["contact"], ang, summary)
+    plots.walking_timeseries(out / "timeseries.png", t, p_T, res.contact, ang, summary)
     if replay:
         write_replay(out / "replay.html", t, q8, fixed_trunk=False, trunk_poses=x[:, iq : iq + 7], fps=scn.replay_fps)
     return summary

@@ -390,19 +390,13 @@ class WalkingObjective(Objective):
       ``range``) that round-trips through ``dump_scenario``/``load_scenario`` (candidates travel
       to the workers as YAML text); the groups ``--params`` accepts come from
       :func:`walking_groups` (``PARAM_GROUPS`` of the module: basis, stance_reflexes, …);
-    * ``simulate_walk(scenario) -> dict`` with keys
-
-      - ``fell`` (bool): a stop condition of MODEL_SPEC §2.8 fired;
-      - ``fall_time_s`` (float or None): time of the fall;
-      - ``distance_m`` (float): forward distance travelled by the trunk COM (x_fall if fallen);
-      - ``markers_at_left_heel_strikes`` (array (k, 7, 3)): positions [m] of
-        [Ball_R, ankle_R, hip_R, trunk COM, hip_L, Ball_L, ankle_L] at every left heel strike;
-
-      and, only when the corresponding weight is non-zero: ``speed_m_s`` or ``duration_s``
-      (speed term); ``effort``, or ``activation`` (T, 22), or else ``stimulation`` (T, 22)
-      (effort term); ``t`` (T,) with ``joint_angles`` (T, 8) [rad, Geyer convention] or else
-      ``plant_state`` and ``body`` (``body.q_joint_index``), and ``left_heel_strike_times_s``
-      (k,) or else ``contact`` (T, 2) (tracking term).
+    * ``simulate_walk(scenario) -> WalkResult`` (:class:`walker.studies.walking.WalkResult`): the
+      cost reads ``fell``, ``fall_time_s``, ``distance_m`` (x_fall if fallen) and
+      ``markers_at_left_heel_strikes`` ((k, 7, 3): [Ball_R, ankle_R, hip_R, trunk COM, hip_L,
+      Ball_L, ankle_L] [m] at every left heel strike); and, only when the corresponding weight is
+      non-zero, ``duration_s`` (speed term), ``stimulation`` (effort term), ``t``,
+      ``joint_angles`` and ``left_heel_strike_times_s`` (tracking and end-speed terms), and what
+      :func:`walker.studies.gait_analysis.analyse_gait` reads (gait term).
     """
 
     name = "walking"
@@ -441,49 +435,40 @@ class WalkingObjective(Objective):
                    for v in starts]
         return combine_starts(starts, results)
 
-    def cost_of(self, res: dict) -> EvalResult:
-        """Eq. 22-23 (plus the weighted terms) of a ``simulate_walk`` result dict."""
+    def cost_of(self, res) -> EvalResult:
+        """Eq. 22-23 (plus the weighted terms) of a :class:`walker.studies.walking.WalkResult`."""
         c = self.config
-        for key in ("fell", "distance_m", "markers_at_left_heel_strikes"):
-            if key not in res:
-                raise KeyError(f"simulate_walk() result lacks {key!r} (see WalkingObjective's contract)")
-        fell = bool(res["fell"])
-        markers = np.asarray(res["markers_at_left_heel_strikes"], float).reshape(-1, len(MARKERS), 3)
-        dist = float(res["distance_m"])
+        fell = bool(res.fell)
+        markers = np.asarray(_need(res, "markers_at_left_heel_strikes", "paper"), float).reshape(-1, len(MARKERS), 3)
+        dist = float(res.distance_m)
         info = {"distance_m": dist, "left_heel_strikes": int(len(markers))}
-        fall_time = res.get("fall_time_s")
-        fall_time = None if fall_time is None or not fell else float(fall_time)
+        fall_time = None if res.fall_time_s is None or not fell else float(res.fall_time_s)
         cost = paper_cost(fell, dist, markers, c0=c.c0, intervals=c.steady_intervals, norm=c.marker_norm,
                           missing_interval_m=c.missing_interval_m)
         if not fell:
             info["d_steady_m"] = d_steady(markers, c.steady_intervals, c.marker_norm)
             if c.speed_weight:
-                v = res.get("speed_m_s")
-                if v is None:
-                    v = dist / float(_need(res, "duration_s", "speed"))
+                v = dist / float(_need(res, "duration_s", "speed"))
                 info["speed_m_s"] = float(v)
                 info["speed_term"] = c.speed_weight * (float(v) - c.target_speed_m_s) ** 2
                 cost += info["speed_term"]
             if c.effort_weight:
-                e = res.get("effort")
-                if e is None:
-                    a = res.get("activation", res.get("stimulation"))
-                    if a is None:
-                        raise KeyError("the effort term needs simulate_walk() to return 'effort', 'activation' or 'stimulation'")
-                    e = float(np.mean(np.square(np.asarray(a, float))))
-                info["effort"] = float(e)
-                info["effort_term"] = c.effort_weight * float(e)
+                e = float(np.mean(np.square(np.asarray(_need(res, "stimulation", "effort"), float))))
+                info["effort"] = e
+                info["effort_term"] = c.effort_weight * e
                 cost += info["effort_term"]
             if c.tracking_weight:
                 t = np.asarray(_need(res, "t", "tracking"), float)
-                q = _joint_angles(res)[:, [0, 2, 3]]
-                stride = mean_stride(t, q, _left_heel_strike_times(res, t), c.steady_intervals)
+                _need(res, "plant_state", "tracking")
+                q = res.joint_angles[:, [0, 2, 3]]
+                hs = np.asarray(_need(res, "left_heel_strike_times_s", "tracking"), float)
+                stride = mean_stride(t, q, hs, c.steady_intervals)
                 rmse = float(np.sqrt(np.mean((stride - human_reference_stride()) ** 2))) if len(stride) else math.pi
                 info["tracking_rmse_rad"] = rmse
                 info["tracking_term"] = c.tracking_weight * rmse
                 cost += info["tracking_term"]
             if c.end_speed_weight:
-                ts = np.asarray(res.get("left_heel_strike_times_s", []), float)
+                ts = np.asarray(_need(res, "left_heel_strike_times_s", "end speed"), float)
                 if len(markers) >= 2 and len(ts) >= 2:
                     d = markers[-1, 3] - markers[-2, 3]  # trunk COM, model axes (x forward, z right)
                     v_end = float(np.hypot(d[0], d[2]) / max(ts[-1] - ts[-2], 1e-9))
@@ -494,7 +479,7 @@ class WalkingObjective(Objective):
                 cost += info["end_speed_term"]
             if c.gait_weight:
                 W = _walking_module()
-                dur = float(res.get("duration_s", 0.0))
+                dur = float(_need(res, "duration_s", "gait"))
                 gait = W.analyse_gait(res, min(c.steady_after_s, 0.5 * dur))
                 z = []
                 for key in ("cadence_steps_per_min", "stance_fraction"):
@@ -518,27 +503,11 @@ def combine_starts(starts, results) -> EvalResult:
                       fall_time=min(r.fall_time for r in fell) if fell else None, info=info)
 
 
-def _joint_angles(res: dict) -> np.ndarray:
-    if "joint_angles" in res:
-        return np.asarray(res["joint_angles"], float)
-    if "plant_state" in res and "body" in res:
-        return np.asarray(res["plant_state"], float)[:, res["body"].q_joint_index]
-    raise KeyError("the tracking term needs simulate_walk() to return 'joint_angles' (or 'plant_state' and 'body')")
-
-
-def _left_heel_strike_times(res: dict, t: np.ndarray) -> np.ndarray:
-    if "left_heel_strike_times_s" in res:
-        return np.asarray(res["left_heel_strike_times_s"], float)
-    if "contact" in res:  # the project's debounced gait-event rule, not a second edge detector
-        period = float(t[1] - t[0]) if len(t) > 1 else 1e-3
-        return t[_walking_module().heel_strike_indices(np.asarray(res["contact"])[:, 0], period)]
-    raise KeyError("the tracking term needs simulate_walk() to return 'left_heel_strike_times_s' (or 'contact')")
-
-
-def _need(res: dict, key: str, term: str):
-    if key not in res:
-        raise KeyError(f"the {term} term needs simulate_walk() to return {key!r}")
-    return res[key]
+def _need(res, field: str, term: str):
+    value = getattr(res, field)
+    if value is None:
+        raise KeyError(f"the {term} term needs the walk result's {field!r}")
+    return value
 
 
 def _walking_module():
