@@ -241,16 +241,7 @@ class WalkerDiagram:
         ``reflex_filters``: ``"as_built"`` starts the stretch-reflex LPF(u) at the recorded
         ``init_des_left/right`` (an older formula, §2.9), ``"settled"`` at u(0).
         """
-        ic = raw()["initial_conditions"]
-        tr = ic["trunk"]
-        q0 = initial_joint_angles()
-        pc = self.plant.GetMyMutableContextFromRoot(context)
-        self.body.set_joint_state(pc, q0, np.zeros(N_JOINTS))
-        R = RotationMatrix.MakeYRotation(tr["qY0"]) @ RotationMatrix.MakeZRotation(tr["qP0"]) @ RotationMatrix.MakeXRotation(tr["qR0"])
-        v0 = list(tr["velocity_m_s"])
-        if forward_speed is not None:
-            v0[0] = float(forward_speed)
-        self.body.set_trunk_state(pc, tr["position_m"], R, v0, tr["angular_velocity_world_rad_s"])
+        q0 = set_walking_initial_plant_state(self.body, self.plant.GetMyMutableContextFromRoot(context), forward_speed)
         mc = self.core.muscles.GetMyMutableContextFromRoot(context)
         self.core.muscles.set_initial_state(mc, mtu_lengths(q0))
         l_ce0 = self.core.muscles.GetOutputPort("fiber_length").Eval(mc)
@@ -262,6 +253,38 @@ class WalkerDiagram:
         else:
             raise ValueError(f"reflex_filters must be 'as_built' or 'settled', got {reflex_filters!r}")
         self.core.reflex.set_initial_state(self.core.reflex.GetMyMutableContextFromRoot(context), u0, l_ce0, v_ce0)
+
+
+def check_contact_solver(contact_solver: str) -> None:
+    """A clear error for a contact solver the walking builders do not know."""
+    if contact_solver not in ("tamsi", "sap", "similar", "lagged"):
+        raise ValueError(f"contact_solver must be one of tamsi, sap, similar, lagged; got {contact_solver!r}")
+
+
+def state_estimate_initial(state_estimate_start: str) -> np.ndarray:
+    """The internal model's state-estimate LPF at t = 0 (16; see :func:`build_walker`)."""
+    if state_estimate_start == "as_built":
+        x0 = np.concatenate([mat_file("init_q_del"), np.zeros(N_JOINTS)])
+        x0[6:8] = 0.0
+    elif state_estimate_start == "settled":
+        x0 = np.concatenate([initial_joint_angles(), np.zeros(N_JOINTS)])
+    else:
+        raise ValueError(f"state_estimate_start must be 'as_built' or 'settled', got {state_estimate_start!r}")
+    return x0
+
+
+def set_walking_initial_plant_state(body, plant_context, forward_speed: float | None = None) -> np.ndarray:
+    """The plant part of the walking initial state (MODEL_SPEC §2.9, :meth:`WalkerDiagram.initialize`):
+    mid-stride, left foot down, trunk at 1.3 m/s (or ``forward_speed``). Returns the joint angles q0 (8)."""
+    tr = raw()["initial_conditions"]["trunk"]
+    q0 = initial_joint_angles()
+    body.set_joint_state(plant_context, q0, np.zeros(N_JOINTS))
+    R = RotationMatrix.MakeYRotation(tr["qY0"]) @ RotationMatrix.MakeZRotation(tr["qP0"]) @ RotationMatrix.MakeXRotation(tr["qR0"])
+    v0 = list(tr["velocity_m_s"])
+    if forward_speed is not None:
+        v0[0] = float(forward_speed)
+    body.set_trunk_state(plant_context, tr["position_m"], R, v0, tr["angular_velocity_world_rad_s"])
+    return q0
 
 
 def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_substeps: int | None = None,
@@ -287,15 +310,8 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_
     as built; :class:`walker.supraspinal.state_machine.GaitStateMachine`). ``double_support`` [s]: how long after a
     heel strike the trailing leg keeps its stance reflexes (0 as built).
     """
-    if contact_solver not in ("tamsi", "sap", "similar", "lagged"):
-        raise ValueError(f"contact_solver must be one of tamsi, sap, similar, lagged; got {contact_solver!r}")
-    if state_estimate_start == "as_built":
-        x0 = np.concatenate([mat_file("init_q_del"), np.zeros(N_JOINTS)])
-        x0[6:8] = 0.0
-    elif state_estimate_start == "settled":
-        x0 = np.concatenate([initial_joint_angles(), np.zeros(N_JOINTS)])
-    else:
-        raise ValueError(f"state_estimate_start must be 'as_built' or 'settled', got {state_estimate_start!r}")
+    check_contact_solver(contact_solver)
+    x0 = state_estimate_initial(state_estimate_start)
 
     builder = DiagramBuilder()
     body = body_mod.add_body(builder, time_step=period, fixed_trunk=False, ground=True, contact_approximation=contact_solver)
