@@ -22,6 +22,7 @@ from pydrake.systems.analysis import Simulator
 from ..body.kinematics import FOOT_ROWS, chain_kinematics
 from ..body.plant import FOOT_COM, failure_reason, world_to_model
 from ..diagrams import build_walker
+from ..fused import build_fused_walker
 from ..model.params import DATA_DIR, LEGS, MUSCLE_NAMES, PARAM_GROUPS, PARAM_NAMES, ControllerParams, params_vector, raw
 from ..model.scenario import ScenarioError, dump_scenario, field
 from . import plots
@@ -59,6 +60,10 @@ class WalkScenario:
     duration_s: float = field(20.0, range=(0.01, 7200.0), doc="simulated time")
     period_s: float = field(1e-3, range=(5e-4, 2e-3), doc="plant and block period")
     contact_solver: str = field("tamsi", choices=("tamsi", "sap", "similar", "lagged"))
+    controller: str = field("fused", choices=("fused", "block_diagram"),
+                            doc="fused = the whole controller as one compiled Drake system (walker.fused: the same "
+                                "kernels and trajectories as the block diagram, ~3x faster); block_diagram = one Drake "
+                                "block per Simulink subsystem (walker.diagrams.build_walker, the reference form)")
     force_distribution: str = field("as_built", choices=("as_built", "paper", "nnls"))
     muscle_substeps: int = field(0, range=(0, 100), doc="0 = MuscleBank default")
     state_estimate_start: str = field("as_built", choices=("as_built", "settled"))
@@ -75,6 +80,9 @@ class WalkScenario:
     params: ControllerParams = field(ControllerParams())
 
     def check(self):
+        if self.controller == "fused" and self.force_distribution == "nnls":
+            raise ScenarioError("force_distribution = nnls needs controller = block_diagram (the fused controller is compiled, "
+                                "nnls runs scipy); allowed with controller = fused: as_built, paper")
         r = self.log_period_s / self.period_s
         if abs(r - round(r)) > 1e-9 or round(r) < 1:
             raise ScenarioError(f"log_period_s = {self.log_period_s} must be a whole multiple of period_s = {self.period_s} "
@@ -120,13 +128,14 @@ def load_params_file(path) -> dict:
 
 # ------------------------------------------------------------------------ simulation
 def make_simulator(scn: WalkScenario):
-    """``(WalkerDiagram, Simulator)`` of ``scn``, built and initialised (every scenario field that
-    shapes the diagram or its initial state is applied here, for :func:`simulate_walk` and the
-    benchmark alike)."""
-    wd = build_walker(period=scn.period_s, contact_solver=scn.contact_solver, muscle_substeps=scn.muscle_substeps or None,
-                      force_distribution=scn.force_distribution, params=params_vector(scn.params), log_period=scn.log_period_s,
-                      state_estimate_start=scn.state_estimate_start, step_duration=scn.step_duration_s,
-                      double_support=scn.double_support_s)
+    """``(WalkerDiagram or FusedWalkerDiagram, Simulator)`` of ``scn``, built (``scn.controller``) and
+    initialised (every scenario field that shapes the diagram or its initial state is applied here,
+    for :func:`simulate_walk` and the benchmark alike)."""
+    build = build_fused_walker if scn.controller == "fused" else build_walker
+    wd = build(period=scn.period_s, contact_solver=scn.contact_solver, muscle_substeps=scn.muscle_substeps or None,
+               force_distribution=scn.force_distribution, params=params_vector(scn.params), log_period=scn.log_period_s,
+               state_estimate_start=scn.state_estimate_start, step_duration=scn.step_duration_s,
+               double_support=scn.double_support_s)
     sim = Simulator(wd.diagram)
     wd.initialize(sim.get_mutable_context(), reflex_filters=scn.reflex_filters, forward_speed=scn.initial_speed_m_s)
     sim.Initialize()

@@ -1,0 +1,626 @@
+r"""The walking controller as ONE discrete Drake system: the fast path of :func:`walker.diagrams.build_walker`.
+
+The block diagram of :func:`walker.diagrams.build_walker` is the model's reference form: about
+thirty blocks, twenty of them Python ``LeafSystem`` callbacks per 1-ms step (~5 µs of framework
+each) around compiled kernels. :class:`FusedController` runs the *same kernels* on a packed
+state vector in one system with one periodic discrete update, so a step costs two Python
+callbacks (the output and the update) and two compiled calls.
+
+Semantics (what makes it equal to the block diagram)
+----------------------------------------------------
+Every block of the walking diagram is discrete with the same period ``h`` and offset 0, or
+stateless. At an update time ``t_k`` Drake evaluates every output from the states at ``t_k``
+(the blocks' outputs, direct feedthrough included), then replaces every state by its update
+computed from those outputs. So the whole controller is
+
+.. math::
+
+    y_k = g(x_k, c_k),\qquad c_{k+1} = f(t_k, x_k, c_k, \dot v_k, y_k)
+
+with ``x`` the plant state, ``c`` the stack of all block states, ``v̇`` the plant's generalized
+acceleration (read by the planner) and ``y`` every block output. :func:`fused_signals_into` is ``g``
+(one call: every output of every block, in the block diagram's order of evaluation, with the same
+floating-point operations), :func:`fused_update_into` is ``f``. The C++ blocks in between are
+reproduced exactly: ``MatrixGain`` selections and demultiplexers are copies, the first-order
+``LinearSystem`` filters compute ``x' = a x + (1 − a) u`` and the filtered derivative
+``y = (−1/τ) x + (1/τ) u``, the ``Adder`` ``τ_muscle + τ_limit``.
+
+Blocks and their states (``c``, :data:`STATE_LAYOUT`)
+----------------------------------------------------
+
+=====================================  =======================================  =========
+block (block diagram)                  state                                    size
+=====================================  =======================================  =========
+``state_estimate`` LPF 0.01 s          q̂, q̂̇ (internal model input)             16
+``vestibular`` DER 0.015 s             trunk pitch/roll rate filter             2
+``vestibular`` body LPF 0.01 s         13 body-frame sensors (§2.10)            13
+``vestibular`` world LPF 0.01 s        12 world sensors (base state)            12
+``gait_state_machine``                 [FSM state, entry time, phase id,        4
+                                       trailing_stance]
+``balance_control``                    hip pitch / roll target LPFs             2
+``planner``                            minimum-jerk plan + desired accel.       34 + 8
+``stretch_reflex``                     LPF u, DER u, LPF l_ce, LPF v_ce         88
+``muscles``                            A, l_ce                                  44
+``stance_reflexes_left/right``         delay ring buffers                       2 × (1 + 17·26)
+stateless                              joint_state, Vestibular, ContactSensor,
+                                       InverseDynamics, ForceDistribution,
+                                       InverseMuscleModel, LegSelector,
+                                       MusculoskeletalGeometry, MuscleTorques,
+                                       JointLimits, Adder, MatrixGains
+=====================================  =======================================  =========
+
+The FSM's six outputs, state groups of the block, are functions of these four numbers.
+:func:`build_fused_walker` wires the system to the plant and splits its one output vector
+(:data:`SIGNAL_LAYOUT`) in C++ into the plant's applied generalized force and the signals that
+``walker walk`` logs, under the block diagram's logger names. The plant's
+``applied_spatial_force`` input stays free (pushes).
+
+Equality with the block diagram is tested in ``tests/test_fused.py`` (1 s of the default walk,
+plant and controller signals to 1e-9).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Demultiplexer, LogVectorOutput
+
+from .body import plant as body_mod
+from .body.kinematics import FOOT_ROWS as _FOOT_ROWS, THIGH_ROWS, chain_kinematics, mat3_into, mat_vec
+from .body.plant import R_WM, _joint_limit_kernel
+from .diagrams import STATE_ESTIMATE_TAU, check_contact_solver, set_walking_initial_plant_state, state_estimate_initial
+from .model.params import N_JOINTS, N_MUSCLES, N_MUSCLES_LEG, initial_joint_angles, mat_file
+from .muscles.mtu import GEOMETRY_SIZE, MuscleBank, _bank_signals, _muscle_state_step, _torque_of, geometry_outputs, mtu_lengths
+from .sensors.contact import ContactSensor, contact_flags_of, sphere_heights_kernel
+from .sensors.filters import lowpass_coefficient
+from .sensors.vestibular import RATE_TAU, SENSOR_TAU, Vestibular, raw_sensors
+from .spinal.stance_reflexes import ROW_SIZE, DelayedStanceReflexes, _delayed_stimulation, _push_sensors
+from .spinal.stretch_reflex import S_SW_MAX, S_SW_MIN, StretchReflex, _reflex_filter_step, _reflex_output
+from .supraspinal import minjerk
+from .supraspinal.balance import BalanceControl, _balance_step, swing_targets
+from .supraspinal.internal_model import (FL_FV_FLOOR, FORCE_DISTRIBUTION_METHODS, InverseDynamics, _MC, _base_state_into,
+                                         _inverse_muscle, _scatter_joints, distribute_forces, leg_inverse_dynamics)
+from .supraspinal.planner import ACCEL_LIMIT, FREEZE_BELOW
+from .supraspinal.state_machine import STEP_DURATION, GaitStateMachine
+
+# --------------------------------------------------------------------------------------
+# layouts (module constants: numba freezes them into the kernels)
+# --------------------------------------------------------------------------------------
+_NJ, _NM = N_JOINTS, N_MUSCLES
+
+
+def _layout(parts):
+    out, k = {}, 0
+    for name, n in parts:
+        out[name] = (k, n)
+        k += n
+    return out, k
+
+
+#: the controller state ``c``: name -> (offset, size); the two stance ring buffers follow at the end
+STATE_LAYOUT, _STATE_FIXED = _layout((
+    ("state_estimate", 2 * _NJ), ("trunk_rate_der", 2), ("body_sensors", 13), ("world_sensors", 12),
+    ("fsm", 4), ("balance", 2), ("planner", minjerk.STATE_SIZE), ("desired_acceleration", _NJ),
+    ("stretch_reflex", 4 * _NM), ("muscles", 2 * _NM),
+))
+C_EST, C_DER, C_BODY, C_WORLD, C_FSM, C_BAL, C_PLAN, C_DACC, C_REFL, C_MUS = (STATE_LAYOUT[k][0] for k in STATE_LAYOUT)
+C_STANCE = _STATE_FIXED  # left buffer, then right buffer (each 1 + depth · ROW_SIZE)
+
+#: the output vector: the logged signals first (logger name -> (offset, size)), then every other
+#: block output; the plant's generalized force (nv) is appended at the end
+SIGNAL_LAYOUT, SIGNAL_FIXED = _layout((
+    ("contact", 2), ("fsm_state", 1), ("target", 3 * _NJ), ("desired_acceleration", _NJ), ("stimulation", _NM),
+    ("muscle_force", _NM), ("body_sensors", 13),
+    ("joint_state", 2 * _NJ), ("raw_sensors", 23), ("trunk_rate", 2), ("geometry", GEOMETRY_SIZE),
+    ("muscle_signals", 5 * _NM), ("desired_torque", _NJ), ("desired_muscle_force", _NM), ("desired_stimulation", _NM),
+    ("descending_command", _NM), ("swing_stimulation", _NM), ("stance_stimulation_left", N_MUSCLES_LEG),
+    ("stance_stimulation_right", N_MUSCLES_LEG), ("muscle_torque", _NJ), ("limit_torque", _NJ), ("joint_torque", _NJ),
+    ("phase", 2), ("left_stance", 1), ("early", 1), ("swing_mask", _NJ), ("trailing_stance", 1),
+))
+(W_CONTACT, W_FSM, W_TARGET, W_DACC, W_STIM, W_FORCE, W_BODY, W_JS, W_RAW, W_RATE, W_GEO, W_MSIG, W_TAUD, W_FDES, W_SDES,
+ W_U, W_SSW, W_SSTL, W_SSTR, W_TAUM, W_TAUL, W_TAU, W_PHASE, W_LEFT, W_EARLY, W_MASK, W_TRAIL) = (
+    SIGNAL_LAYOUT[k][0] for k in SIGNAL_LAYOUT)
+W_GF = SIGNAL_FIXED  # generalized force (nv)
+#: the logged signals of :func:`walker.diagrams.build_walker` besides ``plant_state``
+LOGGED = ("contact", "fsm_state", "target", "desired_acceleration", "stimulation", "muscle_force", "body_sensors")
+
+_NL = N_MUSCLES_LEG
+_G_LMTU, _G_VMTU, _G_R = W_GEO, W_GEO + _NM, W_GEO + 2 * _NM
+_M_F, _M_FL, _M_FV, _M_VCE, _M_LCE = (W_MSIG + k * _NM for k in range(5))
+
+# float constants ``fc`` (indices)
+(F_H, F_A_EST, F_B_EST, F_A_DER, F_B_DER, F_CINV_DER, F_A_SEN, F_B_SEN, F_A_BAL, F_A_REFL, F_REFL_TAU, F_KL, F_KV, F_HH,
+ F_DUR_EARLY, F_DUR_LATE, F_EARLY_SWING, F_DOUBLE_SUPPORT, F_FLOOR, F_GROUND, F_RADIUS, F_LIM_K, F_LIM_W,
+ F_FREEZE, F_ACC_LIMIT) = range(25)
+N_FC = 25
+# int constants ``ic``
+I_NQ, I_NV, I_ITER, I_SUBSTEPS, I_CIQ, I_CIVX, I_RIQ, I_RIV = range(8)
+N_IC = 8
+
+
+# --------------------------------------------------------------------------------------
+# packed constants: one float and one int array (numba's dispatch costs ~0.3 µs per argument)
+# --------------------------------------------------------------------------------------
+#: the float blocks of ``cf``, in order, with their shapes
+FLOAT_BLOCKS = (
+    ("fc", (N_FC,)), ("R_PF", (8, 3, 3)), ("p_PF", (8, 3)), ("axes", (8, 3)), ("R_MB", (8, 3, 3)), ("p_MB", (8, 3)),
+    ("R_MW", (3, 3)), ("points", (3, 4)), ("xc0", (-1,)), ("R_WM", (3, 3)), ("rR_PF", (8, 3, 3)), ("rp_PF", (8, 3)),
+    ("raxes", (8, 3)), ("rR_MB", (8, 3, 3)), ("rp_MB", (8, 3)), ("rmass", (8,)), ("rcom", (8, 3)), ("rI", (8, 3, 3)),
+    ("ra_trunk", (3,)), ("F_max", (_NM,)), ("q_min", (_NJ,)), ("q_max", (_NJ,)), ("p", (53,)), ("inv_lopt_l", (_NL,)),
+    ("inv_lopt_r", (_NL,)), ("mus", (2,)),
+)
+#: the int blocks of ``ci`` (after its header of (offset, size) pairs of every block)
+INT_BLOCKS = ("ic", "qj", "vj", "q_index", "cqi", "cxvi", "cvi", "rnea_qi", "rnea_qd", "backs", "chain")
+(B_FC, B_RPF, B_PPF, B_AXES, B_RMB, B_PMB, B_RMW, B_POINTS, B_XC0, B_RWM, B_RRPF, B_RPPF, B_RAXES, B_RRMB, B_RPMB, B_RMASS,
+ B_RCOM, B_RI, B_RATR, B_FMAX, B_QMIN, B_QMAX, B_P, B_LOPTL, B_LOPTR, B_MUS) = range(len(FLOAT_BLOCKS))
+(J_IC, J_QJ, J_VJ, J_QINDEX, J_CQI, J_CXVI, J_CVI, J_RQI, J_RQD, J_BACKS, J_CHAIN) = range(len(INT_BLOCKS))
+_NBF = len(FLOAT_BLOCKS)
+
+
+def pack_constants(floats: dict, ints: dict) -> tuple[np.ndarray, np.ndarray]:
+    """``(cf, ci)``: the named constant arrays of :data:`FLOAT_BLOCKS` / :data:`INT_BLOCKS`, flattened
+    (values unchanged); ``ci`` starts with the (offset, size) of every float, then every int block."""
+    head = 2 * (len(FLOAT_BLOCKS) + len(INT_BLOCKS))
+    cf, ci, index = [], [], []
+    k = 0
+    for name, shape in FLOAT_BLOCKS:
+        a = np.ascontiguousarray(floats[name], dtype=float).ravel()
+        if shape != (-1,) and a.size != int(np.prod(shape)):
+            raise ValueError(f"constant {name}: expected shape {shape}, got {a.size} values")
+        index += [k, a.size]
+        cf.append(a)
+        k += a.size
+    k = head
+    for name in INT_BLOCKS:
+        a = np.ascontiguousarray(ints[name], dtype=np.int64).ravel()
+        index += [k, a.size]
+        ci.append(a)
+        k += a.size
+    return np.concatenate(cf), np.concatenate([np.array(index, np.int64)] + ci)
+
+
+@njit(cache=True)
+def _fb(cf, ci, k):
+    return cf[ci[2 * k]:ci[2 * k] + ci[2 * k + 1]]
+
+
+@njit(cache=True)
+def _ib(ci, k):
+    o = ci[2 * (_NBF + k)]
+    return ci[o:o + ci[2 * (_NBF + k) + 1]]
+
+
+# --------------------------------------------------------------------------------------
+# kernels
+# --------------------------------------------------------------------------------------
+@njit(cache=True)
+def _flag(x):
+    return 1.0 if x else 0.0
+
+
+@njit(cache=True)
+def fused_signals_into(w, xp, c, cf, ci):
+    """Every output of every block of the walking controller at one instant (the ``g`` of the
+    module docstring), written into ``w`` (:data:`SIGNAL_LAYOUT`, then the generalized force):
+    plant state ``xp``, controller state ``c``, constants ``cf``, ``ci`` (:func:`pack_constants`).
+
+    One compiled function per path, writing into Drake's own output vector: every further level of
+    compiled calls would repeat the optimisation of the whole call tree at compile time, and a
+    returned array costs numba's boxing (~1 µs) at every call.
+    """
+    fc, ic, qj, vj = _fb(cf, ci, B_FC), _ib(ci, J_IC), _ib(ci, J_QJ), _ib(ci, J_VJ)
+    chain = _ib(ci, J_CHAIN)
+    iq, iv, q_index = chain[0], chain[1], _ib(ci, J_QINDEX)
+    R_PF, p_PF = _fb(cf, ci, B_RPF).reshape((8, 3, 3)), _fb(cf, ci, B_PPF).reshape((8, 3))
+    axes, R_MB = _fb(cf, ci, B_AXES).reshape((8, 3)), _fb(cf, ci, B_RMB).reshape((8, 3, 3))
+    p_MB, R_MW = _fb(cf, ci, B_PMB).reshape((8, 3)), _fb(cf, ci, B_RMW).reshape((3, 3))
+    points, xc0, R_WM_ = _fb(cf, ci, B_POINTS).reshape((3, 4)), _fb(cf, ci, B_XC0), _fb(cf, ci, B_RWM).reshape((3, 3))
+    cqi, cxvi, cvi, rnea_qi, rnea_qd = _ib(ci, J_CQI), _ib(ci, J_CXVI), _ib(ci, J_CVI), _ib(ci, J_RQI), _ib(ci, J_RQD)
+    rR_PF, rp_PF = _fb(cf, ci, B_RRPF).reshape((8, 3, 3)), _fb(cf, ci, B_RPPF).reshape((8, 3))
+    raxes, rR_MB = _fb(cf, ci, B_RAXES).reshape((8, 3)), _fb(cf, ci, B_RRMB).reshape((8, 3, 3))
+    rp_MB, rmass, rcom = _fb(cf, ci, B_RPMB).reshape((8, 3)), _fb(cf, ci, B_RMASS), _fb(cf, ci, B_RCOM).reshape((8, 3))
+    rI, ra_trunk, F_max = _fb(cf, ci, B_RI).reshape((8, 3, 3)), _fb(cf, ci, B_RATR), _fb(cf, ci, B_FMAX)
+    mus = _fb(cf, ci, B_MUS)
+    h_mus, K_l_mus = mus[0], mus[1]
+    q_min, q_max, backs, p = _fb(cf, ci, B_QMIN), _fb(cf, ci, B_QMAX), _ib(ci, J_BACKS), _fb(cf, ci, B_P)
+    nq = ic[I_NQ]
+    w[:] = 0.0
+    # joint_state (MatrixGain selection)
+    js = np.empty(2 * _NJ)
+    for k in range(_NJ):
+        js[k] = xp[qj[k]]
+        js[_NJ + k] = xp[nq + vj[k]]
+    w[W_JS:W_JS + 2 * _NJ] = js
+    # Vestibular.raw_sensors and ContactSensor.contact (one forward kinematics: both read the plant state)
+    R, pp, v, om = chain_kinematics(xp, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB)
+    R_MT = np.empty((3, 3))
+    mat3_into(R_MW, R[0], R_MT)
+    (hl, hr), (al, ar) = THIGH_ROWS, _FOOT_ROWS
+    raw_ = raw_sensors(mat_vec(R_MW, pp[0]), mat_vec(R_MW, v), mat_vec(R_MW, om), R_MT, mat_vec(R_MW, pp[hl]), mat_vec(R_MW, pp[hr]),
+                       mat_vec(R_MW, pp[al]), mat_vec(R_MW, pp[ar]))
+    w[W_RAW:W_RAW + 23] = raw_
+    heights = sphere_heights_kernel(R[al], pp[al], R[ar], pp[ar], points, fc[F_GROUND])
+    contact = contact_flags_of(heights, fc[F_RADIUS])
+    w[W_CONTACT:W_CONTACT + 2] = contact
+    # DER_0.015 output y = C x + D u (C = −1/τ, D = 1/τ)
+    cinv = fc[F_CINV_DER]
+    for i in range(2):
+        w[W_RATE + i] = (-cinv) * c[C_DER + i] + cinv * raw_[9 + i]
+    # filtered sensors: LPF outputs = states
+    w[W_BODY:W_BODY + 13] = c[C_BODY:C_BODY + 13]
+    # gait state machine outputs
+    s = int(c[C_FSM] + 0.5)
+    left = s < 2
+    early = s % 2 == 0
+    w[W_FSM] = float(s)
+    w[W_PHASE] = c[C_FSM + 2]
+    w[W_PHASE + 1] = fc[F_DUR_EARLY] if early else fc[F_DUR_LATE]
+    w[W_LEFT] = _flag(left)
+    w[W_EARLY] = _flag(early)
+    sw = 1 if left else 0
+    for k in range(4):
+        w[W_MASK + 4 * sw + k] = 1.0
+    trailing = c[C_FSM + 3]
+    w[W_TRAIL] = trailing
+    # balance control target (feedthrough from the FSM flags)
+    w[W_TARGET:W_TARGET + 3 * _NJ] = swing_targets(c[C_BAL], c[C_BAL + 1], left, early, p)
+    # planner output (state)
+    dacc = c[C_DACC:C_DACC + _NJ]
+    w[W_DACC:W_DACC + _NJ] = dacc
+    # musculoskeletal geometry and muscle signals
+    geo = geometry_outputs(js)
+    w[W_GEO:W_GEO + GEOMETRY_SIZE] = geo
+    l_mtu = geo[:_NM]
+    msig = _bank_signals(c[C_MUS:C_MUS + 2 * _NM], l_mtu)
+    w[W_MSIG:W_MSIG + 5 * _NM] = msig
+    w[W_FORCE:W_FORCE + _NM] = msig[:_NM]
+    # inverse dynamics on the state estimate, base = world sensors
+    xc = xc0.copy()
+    vdot = np.zeros(xc0.shape[0])
+    _base_state_into(xc, c[C_WORLD:C_WORLD + 12], R_WM_, ic[I_CIQ], ic[I_CIVX])
+    _scatter_joints(xc, vdot, c[C_EST:C_EST + 2 * _NJ], dacc, cqi, cxvi, cvi)
+    tau_d = leg_inverse_dynamics(xc, dacc, ic[I_RIQ], ic[I_RIV], rnea_qi, rnea_qd, rR_PF, rp_PF, raxes, rR_MB,
+                                 rp_MB, rmass, rcom, rI, ra_trunk)
+    w[W_TAUD:W_TAUD + _NJ] = tau_d
+    # force distribution, inverse muscle model
+    Rm = geo[2 * _NM:].reshape((_NJ, _NM))
+    F_des = distribute_forces(tau_d, Rm, ic[I_ITER])
+    w[W_FDES:W_FDES + _NM] = F_des
+    S_des, u = _inverse_muscle(F_des, msig[_NM:2 * _NM], msig[2 * _NM:3 * _NM], msig[4 * _NM:],
+                               F_max, fc[F_FLOOR], h_mus, K_l_mus)
+    w[W_SDES:W_SDES + _NM] = S_des
+    w[W_U:W_U + _NM] = u
+    # stretch reflex output (feedthrough from u)
+    S_sw = _reflex_output(c[C_REFL:C_REFL + 4 * _NM], u, fc[F_REFL_TAU], fc[F_KL], fc[F_KV], fc[F_HH], S_SW_MIN, S_SW_MAX)
+    w[W_SSW:W_SSW + _NM] = S_sw
+    # stance reflexes (ring buffers + undelayed contralateral swing stimulation)
+    nb = (c.shape[0] - C_STANCE) // 2
+    st_l = _delayed_stimulation(c[C_STANCE:C_STANCE + nb], backs, S_sw, _NL, p)
+    st_r = _delayed_stimulation(c[C_STANCE + nb:C_STANCE + 2 * nb], backs, S_sw, 0, p)
+    w[W_SSTL:W_SSTL + _NL] = st_l
+    w[W_SSTR:W_SSTR + _NL] = st_r
+    # leg selector
+    S = S_sw.copy()
+    both = trailing > 0.5
+    if left or both:
+        S[:_NL] = st_l
+    if not left or both:
+        S[_NL:] = st_r
+    w[W_STIM:W_STIM + _NM] = S
+    # muscle torques + joint limits (Adder) -> generalized force (MatrixGain)
+    tau_m = _torque_of(geo[2 * _NM:], msig[:_NM])
+    tau_l = _joint_limit_kernel(js[:_NJ], js[_NJ:], q_min, q_max, fc[F_LIM_K], fc[F_LIM_W])
+    w[W_TAUM:W_TAUM + _NJ] = tau_m
+    w[W_TAUL:W_TAUL + _NJ] = tau_l
+    for k in range(_NJ):
+        t_k = tau_m[k] + tau_l[k]
+        w[W_TAU + k] = t_k
+        w[W_GF + vj[k]] = t_k
+
+
+@njit(cache=True)
+def fused_update_into(cn, t, c, w, vdot_plant, cf, ci):
+    """The controller state one period on (the ``f`` of the module docstring), written into ``cn``,
+    from the state ``c`` and the outputs ``w`` (:func:`fused_signals_into`) at time ``t`` [s], with
+    the plant's generalized acceleration ``vdot_plant`` (the planner's q̈)."""
+    fc, ic, vj, backs, p = _fb(cf, ci, B_FC), _ib(ci, J_IC), _ib(ci, J_VJ), _ib(ci, J_BACKS), _fb(cf, ci, B_P)
+    inv_lopt_l, inv_lopt_r = _fb(cf, ci, B_LOPTL), _fb(cf, ci, B_LOPTR)
+    cn[:] = c
+    h = fc[F_H]
+    # state estimate LPF (u = joint_state)
+    a, b = fc[F_A_EST], fc[F_B_EST]
+    for i in range(2 * _NJ):
+        cn[C_EST + i] = a * c[C_EST + i] + b * w[W_JS + i]
+    # vestibular filters: DER (u = raw pitch, roll), body LPF (u = [raw body 11, DER 2]), world LPF (u = raw world 12)
+    a, b = fc[F_A_DER], fc[F_B_DER]
+    for i in range(2):
+        cn[C_DER + i] = a * c[C_DER + i] + b * w[W_RAW + 9 + i]
+    a, b = fc[F_A_SEN], fc[F_B_SEN]
+    for i in range(11):
+        cn[C_BODY + i] = a * c[C_BODY + i] + b * w[W_RAW + i]
+    for i in range(2):
+        cn[C_BODY + 11 + i] = a * c[C_BODY + 11 + i] + b * w[W_RATE + i]
+    for i in range(12):
+        cn[C_WORLD + i] = a * c[C_WORLD + i] + b * w[W_RAW + 11 + i]
+    # gait state machine (GaitStateMachine._DoUpdate)
+    s = int(c[C_FSM] + 0.5)
+    t_entry, phase_id = c[C_FSM + 1], c[C_FSM + 2]
+    tol = 0.5 * h
+    if s % 2 == 0:
+        s_next = s + 1 if t - t_entry >= fc[F_EARLY_SWING] - tol else s
+    else:
+        swing_contact = (w[W_CONTACT + 1] > 0.5) if s == 1 else (w[W_CONTACT] > 0.5)
+        s_next = (s + 1) % 4 if swing_contact else s
+    if s_next != s:
+        cn[C_FSM], cn[C_FSM + 1], cn[C_FSM + 2] = float(s_next), t, phase_id + 1.0
+        cn[C_FSM + 3] = _flag(fc[F_DOUBLE_SUPPORT] > 0.0 and s_next % 2 == 0)
+    elif c[C_FSM + 3] > 0.5 and t - t_entry >= fc[F_DOUBLE_SUPPORT] - 0.5 * h:
+        cn[C_FSM + 3] = 0.0
+    left, early = w[W_LEFT] > 0.5, w[W_EARLY] > 0.5
+    # balance control target filters (input: filtered body sensors = LPF state)
+    cn[C_BAL:C_BAL + 2] = _balance_step(c[C_BAL:C_BAL + 2], fc[F_A_BAL], c[C_BODY:C_BODY + 13], left, early, p)
+    # planner (q̈ = MatrixGain selection of the plant's generalized acceleration)
+    qdd = np.empty(_NJ)
+    for k in range(_NJ):
+        qdd[k] = vdot_plant[vj[k]]
+    s_plan, acc = minjerk.planner_step(c[C_PLAN:C_PLAN + minjerk.STATE_SIZE], w[W_JS:W_JS + 2 * _NJ], qdd,
+                                       w[W_TARGET:W_TARGET + 3 * _NJ], w[W_PHASE], w[W_PHASE + 1], h, fc[F_FREEZE],
+                                       w[W_MASK:W_MASK + _NJ], fc[F_ACC_LIMIT])
+    cn[C_PLAN:C_PLAN + minjerk.STATE_SIZE] = s_plan
+    cn[C_DACC:C_DACC + _NJ] = acc
+    # stretch reflex filters
+    cn[C_REFL:C_REFL + 4 * _NM] = _reflex_filter_step(c[C_REFL:C_REFL + 4 * _NM], w[W_U:W_U + _NM],
+                                                      w[_M_LCE:_M_LCE + _NM], w[_M_VCE:_M_VCE + _NM],
+                                                      fc[F_A_REFL])
+    # stance ring buffers (empty row at t = 0)
+    nb = (c.shape[0] - C_STANCE) // 2
+    F = w[_M_F:_M_F + _NM]
+    l_ce = w[_M_LCE:_M_LCE + _NM]
+    body = c[C_BODY:C_BODY + 13]
+    empty = t < 0.5 * h
+    cn[C_STANCE:C_STANCE + nb] = _push_sensors(c[C_STANCE:C_STANCE + nb], F, l_ce, body, 0, inv_lopt_l, -1.0, empty)
+    cn[C_STANCE + nb:C_STANCE + 2 * nb] = _push_sensors(c[C_STANCE + nb:C_STANCE + 2 * nb], F, l_ce, body, _NL,
+                                                        inv_lopt_r, 1.0, empty)
+    # muscles
+    cn[C_MUS:C_MUS + 2 * _NM] = _muscle_state_step(c[C_MUS:C_MUS + 2 * _NM], w[W_STIM:W_STIM + _NM],
+                                                   w[_G_LMTU:_G_LMTU + _NM], w[_G_VMTU:_G_VMTU + _NM], h,
+                                                   ic[I_SUBSTEPS])
+
+
+# --------------------------------------------------------------------------------------
+# the Drake system
+# --------------------------------------------------------------------------------------
+class FusedController(LeafSystem):
+    """The whole walking controller of :func:`walker.diagrams.build_walker` as one discrete block.
+
+    Inputs: ``plant_state`` (nq + nv) and ``generalized_acceleration`` (nv, read by the update
+    only: the planner's q̈). Output ``signals`` (:data:`SIGNAL_LAYOUT`, then the plant's
+    generalized force, nv): every block output at the current state (:func:`fused_signals_into`),
+    direct feedthrough from ``plant_state`` only. One discrete state group, the packed block
+    states (:data:`STATE_LAYOUT`, the two stance ring buffers last), advanced every ``period``
+    by :func:`fused_update_into`.
+
+    The arguments are those of :func:`walker.diagrams.build_walker`; ``state_estimate_x0`` is
+    the internal model's LPF state at t = 0 (16).
+    """
+
+    def __init__(self, body, period: float, *, muscle_substeps: int | None, force_distribution: str, params,
+                 state_estimate_x0, step_duration: float, double_support: float):
+        super().__init__()
+        if force_distribution not in FORCE_DISTRIBUTION_METHODS or FORCE_DISTRIBUTION_METHODS[force_distribution] is None:
+            allowed = [k for k, v in FORCE_DISTRIBUTION_METHODS.items() if v is not None]
+            raise ValueError(f"force_distribution = {force_distribution!r} is not available with controller = 'fused' "
+                             f"(allowed: {', '.join(allowed)}; 'nnls' runs scipy: use controller = 'block_diagram')")
+        self.period = h = float(period)
+        plant = body.plant
+        nq, nv = plant.num_positions(), plant.num_velocities()
+        self.num_plant_states, self.nv = nq + nv, nv
+        # the blocks of the diagram, built (not added) only to read their constants
+        fsm = GaitStateMachine(h, step_duration, double_support)
+        balance = BalanceControl(h, params=params)
+        reflex = StretchReflex(period=h)
+        stance = {leg: DelayedStanceReflexes(leg, h, params) for leg in ("left", "right")}
+        muscles = MuscleBank(period=h) if muscle_substeps is None else MuscleBank(period=h, substeps=muscle_substeps)
+        ctrl_plant, ctrl = body_mod.make_controller_plant()
+        inv_dyn = InverseDynamics(ctrl_plant, ctrl.q_joint_index, ctrl.v_joint_index, ctrl.trunk, R_WM)
+        contact = ContactSensor(body)
+        vest = Vestibular(body)
+        lim = body_mod.joint_limits()
+        self._muscles = muscles
+        p = balance._p
+        fc = np.zeros(N_FC)
+        fc[F_H] = h
+        a = lowpass_coefficient(STATE_ESTIMATE_TAU, h)
+        fc[F_A_EST], fc[F_B_EST] = a, 1.0 - a
+        a = lowpass_coefficient(RATE_TAU, h)
+        fc[F_A_DER], fc[F_B_DER], fc[F_CINV_DER] = a, 1.0 - a, 1.0 / RATE_TAU
+        a = lowpass_coefficient(SENSOR_TAU, h)
+        fc[F_A_SEN], fc[F_B_SEN] = a, 1.0 - a
+        fc[F_A_BAL] = balance._a
+        fc[F_A_REFL], fc[F_REFL_TAU], fc[F_KL], fc[F_KV], fc[F_HH] = reflex._a, reflex.tau, reflex._Kl, reflex._Kv, reflex._h
+        fc[F_DUR_EARLY], fc[F_DUR_LATE] = fsm.phase_durations
+        fc[F_EARLY_SWING], fc[F_DOUBLE_SUPPORT] = fsm.early_swing_duration, fsm.double_support
+        fc[F_FLOOR], fc[F_GROUND], fc[F_RADIUS] = FL_FV_FLOOR, contact._ground, contact.radius
+        fc[F_LIM_K], fc[F_LIM_W] = lim.k, lim.w_max
+        fc[F_FREEZE], fc[F_ACC_LIMIT] = FREEZE_BELOW, ACCEL_LIMIT
+        r = inv_dyn._rnea
+        ic = np.zeros(N_IC, np.int64)
+        ic[I_NQ], ic[I_NV] = nq, nv
+        ic[I_ITER] = FORCE_DISTRIBUTION_METHODS[force_distribution]
+        ic[I_SUBSTEPS] = muscles.substeps
+        ic[I_CIQ], ic[I_CIVX] = inv_dyn._iq, inv_dyn._nq + inv_dyn._iv
+        ic[I_RIQ], ic[I_RIV] = r[0], r[1]
+        self._backs = stance["left"].backs
+        iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB = body.chain_constants()
+        (_, _, rqi, rqd, rR_PF, rp_PF, raxes, rR_MB, rp_MB, rmass, rcom, rI, ra_trunk) = r
+        self._backs = stance["left"].backs
+        floats = dict(fc=fc, R_PF=R_PF, p_PF=p_PF, axes=axes, R_MB=R_MB, p_MB=p_MB, R_MW=vest._R_MW, points=contact._points,
+                      xc0=inv_dyn._x, R_WM=inv_dyn._R_WM_np, rR_PF=rR_PF, rp_PF=rp_PF, raxes=raxes, rR_MB=rR_MB, rp_MB=rp_MB,
+                      rmass=rmass, rcom=rcom, rI=rI, ra_trunk=ra_trunk, F_max=_MC.F_max, q_min=lim.q_min, q_max=lim.q_max,
+                      p=p, inv_lopt_l=stance["left"]._inv_lopt, inv_lopt_r=stance["right"]._inv_lopt,
+                      mus=[float(_MC.h), float(_MC.K_l)])
+        ints = dict(ic=ic, qj=body.q_joint_index, vj=body.v_joint_index, q_index=q_index, cqi=inv_dyn._qi,
+                    cxvi=inv_dyn._nq + inv_dyn._vi, cvi=inv_dyn._vi, rnea_qi=rqi, rnea_qd=rqd, backs=self._backs,
+                    chain=[iq, iv])
+        self._cf, self._ci = pack_constants(floats, ints)
+        self._fsm = fsm
+        self.stance_buffer_size = 1 + stance["left"].depth * ROW_SIZE
+        self.state_size = C_STANCE + 2 * self.stance_buffer_size
+        self.signal_size = W_GF + nv
+
+        self.plant_state_port = self.DeclareVectorInputPort("plant_state", self.num_plant_states)
+        self.generalized_acceleration_port = self.DeclareVectorInputPort("generalized_acceleration", nv)
+        self._xd = self.DeclareDiscreteState(self.default_state(state_estimate_x0))
+        self.DeclarePeriodicDiscreteUpdateEvent(h, 0.0, self._DoUpdate)
+        self.signals_port = self.DeclareVectorOutputPort(
+            "signals", BasicVector(self.signal_size), self._CalcSignals,
+            prerequisites_of_calc={self.xd_ticket(), self.plant_state_port.ticket()},
+        )
+
+    # ---- state -------------------------------------------------------------------------------
+    def default_state(self, state_estimate_x0) -> np.ndarray:
+        """The blocks' default states (each block's own default), ``state_estimate`` at ``state_estimate_x0``."""
+        c = np.zeros(self.state_size)
+        c[C_EST:C_EST + 2 * _NJ] = state_estimate_x0
+        c[C_BODY:C_BODY + 13] = mat_file("init_sensor_body")
+        c[C_WORLD:C_WORLD + 12] = mat_file("init_sensor_world")
+        c[C_BAL:C_BAL + 2] = (float(mat_file("init_angle_sag")[0]), float(mat_file("init_angle_lat")[0]))
+        c[C_PLAN + minjerk.I_PHASE] = -1.0
+        c[C_MUS:C_MUS + 2 * _NM] = self._muscles._initial_state(mtu_lengths(initial_joint_angles()), None)
+        return c
+
+    def signals(self, plant_state, c) -> np.ndarray:
+        """:func:`fused_signals_into` of plant state and controller state (plain-function form)."""
+        out = np.empty(self.signal_size)
+        c = np.array(c, float)
+        c.setflags(write=False)  # the argument types of the Drake callback: one compiled signature
+        fused_signals_into(out, np.array(plant_state, float), c, self._cf, self._ci)
+        return out
+
+    def set_initial_state(self, context, plant_state, *, q0, reflex_filters: str) -> None:
+        """What :meth:`walker.diagrams.WalkerDiagram.initialize` sets besides the plant: muscles with
+        a just-slack tendon at ``q0``, stretch-reflex filters at (u0, l_ce(0), v_ce(0))."""
+        c = context.get_discrete_state(self._xd).get_value().copy()
+        c[C_MUS:C_MUS + 2 * _NM] = self._muscles._initial_state(mtu_lengths(q0), None)
+        w = self.signals(plant_state, c)
+        if reflex_filters == "as_built":
+            u0 = np.concatenate([mat_file("init_des_left"), mat_file("init_des_right")])
+        elif reflex_filters == "settled":
+            u0 = w[W_U:W_U + _NM]
+        else:
+            raise ValueError(f"reflex_filters must be 'as_built' or 'settled', got {reflex_filters!r}")
+        n = _NM
+        c[C_REFL:C_REFL + n] = u0
+        c[C_REFL + n:C_REFL + 2 * n] = 0.0
+        c[C_REFL + 2 * n:C_REFL + 3 * n] = w[_M_LCE:_M_LCE + n]
+        c[C_REFL + 3 * n:C_REFL + 4 * n] = w[_M_VCE:_M_VCE + n]
+        context.SetDiscreteState(self._xd, c)
+
+    def state(self, context) -> np.ndarray:
+        """The packed controller state (:data:`STATE_LAYOUT`) in ``context`` (a copy)."""
+        return context.get_discrete_state(self._xd).get_value().copy()
+
+    # ---- Drake callbacks ---------------------------------------------------------------------
+    def _CalcSignals(self, context, output):
+        fused_signals_into(output.get_mutable_value(), self.plant_state_port.Eval(context),
+                           context.get_discrete_state(self._xd).get_value(), self._cf, self._ci)
+
+    def _DoUpdate(self, context, discrete_state):
+        fused_update_into(discrete_state.get_mutable_vector(self._xd).get_mutable_value(), context.get_time(),
+                          context.get_discrete_state(self._xd).get_value(), self.signals_port.Eval(context),
+                          self.generalized_acceleration_port.Eval(context), self._cf, self._ci)
+
+
+class _LogRows:
+    """Rows ``[first, first + size)`` of a ``VectorLogSink`` (its ``FindLog(context)`` gives ``data()``,
+    ``sample_times()``), so that a logger of several signals reads like one logger per signal."""
+
+    def __init__(self, sink, first: int, size: int):
+        self.sink, self.rows = sink, slice(first, first + size)
+
+    def FindLog(self, context):  # noqa: N802 - Drake's name
+        return _LogView(self.sink.FindLog(context), self.rows)
+
+
+class _LogView:
+    def __init__(self, log, rows):
+        self._log, self._rows = log, rows
+
+    def data(self):
+        return self._log.data()[self._rows]
+
+    def sample_times(self):
+        return self._log.sample_times()
+
+    def num_samples(self):
+        return self._log.num_samples()
+
+
+@dataclass
+class FusedWalkerDiagram:
+    """The fused walking diagram: plant + :class:`FusedController` (see :func:`build_fused_walker`);
+    the handles of :class:`walker.diagrams.WalkerDiagram` that the studies use."""
+
+    diagram: object
+    body: object
+    plant: object
+    controller: FusedController
+    loggers: dict
+    period: float
+
+    def initialize(self, context, *, reflex_filters: str = "as_built", forward_speed: float | None = None):
+        """The walking initial state of MODEL_SPEC §2.9, as :meth:`walker.diagrams.WalkerDiagram.initialize`."""
+        pc = self.plant.GetMyMutableContextFromRoot(context)
+        q0 = set_walking_initial_plant_state(self.body, pc, forward_speed)
+        self.controller.set_initial_state(self.controller.GetMyMutableContextFromRoot(context),
+                                          self.plant.GetPositionsAndVelocities(pc), q0=q0, reflex_filters=reflex_filters)
+
+
+def build_fused_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_substeps: int | None = None,
+                       force_distribution: str = "as_built", params=None, log_period: float | None = None,
+                       state_estimate_start: str = "as_built", step_duration: float | None = None,
+                       double_support: float = 0.0) -> FusedWalkerDiagram:
+    """The walking model of :func:`walker.diagrams.build_walker` (same arguments, same trajectories)
+    with the controller as one :class:`FusedController`.
+
+    Signal flow::
+
+        plant.state ─────────────────────┬─► FusedController.signals ─► Demultiplexer ─┬─► plant.applied_generalized_force
+        plant.generalized_acceleration ──┘                                             └─► contact, fsm_state, target, ... (logs)
+
+    The loggers are those of :func:`walker.diagrams.build_walker` (``plant_state``, ``contact``,
+    ``fsm_state``, ``target``, ``desired_acceleration``, ``stimulation``, ``muscle_force``,
+    ``body_sensors``). The plant's ``applied_spatial_force`` input is left free.
+    """
+    check_contact_solver(contact_solver)
+    x0 = state_estimate_initial(state_estimate_start)
+    builder = DiagramBuilder()
+    body = body_mod.add_body(builder, time_step=period, fixed_trunk=False, ground=True, contact_approximation=contact_solver)
+    plant = body.plant
+    ctrl = builder.AddNamedSystem("controller", FusedController(
+        body, period, muscle_substeps=muscle_substeps, force_distribution=force_distribution, params=params,
+        state_estimate_x0=x0, step_duration=STEP_DURATION if step_duration is None else step_duration,
+        double_support=double_support))
+    builder.Connect(plant.get_state_output_port(), ctrl.plant_state_port)
+    builder.Connect(plant.get_generalized_acceleration_output_port(), ctrl.generalized_acceleration_port)
+    # C++ split: [logged signals, other block outputs, generalized force]; ONE logger for all the logged
+    # signals (each logger is a publish event per sample), read back per name by _LogRows
+    n_log = SIGNAL_LAYOUT[LOGGED[-1]][0] + SIGNAL_LAYOUT[LOGGED[-1]][1]
+    assert all(SIGNAL_LAYOUT[k][0] + SIGNAL_LAYOUT[k][1] <= n_log for k in LOGGED)
+    split = builder.AddNamedSystem("controller_signals", Demultiplexer([n_log, W_GF - n_log, ctrl.nv]))
+    builder.Connect(ctrl.signals_port, split.get_input_port())
+    builder.Connect(split.get_output_port(2), plant.get_applied_generalized_force_input_port())
+    lp = period if log_period is None else log_period
+    plant_log = LogVectorOutput(plant.get_state_output_port(), builder, lp)
+    plant_log.set_name("log_plant_state")
+    signal_log = LogVectorOutput(split.get_output_port(0), builder, lp)
+    signal_log.set_name("log_controller_signals")
+    loggers = {"plant_state": plant_log}
+    for name in LOGGED:
+        o, n = SIGNAL_LAYOUT[name]
+        loggers[name] = _LogRows(signal_log, o, n)
+    diagram = builder.Build()
+    diagram.set_name("walker_fused")
+    return FusedWalkerDiagram(diagram, body, plant, ctrl, loggers, period)
