@@ -1,0 +1,100 @@
+"""The fused walking controller (walker.fused) against the block diagram it replaces (walker.diagrams)."""
+import numpy as np
+import pytest
+
+from walker import fused as F
+from walker.studies import walking as W
+from walker.model.scenario import ScenarioError, load_scenario
+
+
+def _scenario(controller, extra=()):
+    overrides = list(W.load_params_file(W.DEFAULT_PARAM_SET).items()) + [("controller", controller)] + list(extra)
+    return load_scenario(W.WalkScenario, None, overrides)
+
+
+@pytest.fixture(scope="module")
+def one_second():
+    """The first second of the default walk (default parameter set, TAMSI, 1 ms) with each controller."""
+    out = {}
+    for controller in ("block_diagram", "fused"):
+        wd, sim = W.make_simulator(_scenario(controller))
+        sim.AdvanceTo(1.0)
+        ctx = sim.get_context()
+        out[controller] = (wd, ctx, {k: lg.FindLog(ctx).data().T.copy() for k, lg in wd.loggers.items()})
+    return out
+
+
+def test_fused_controller_reproduces_the_block_diagram_over_the_first_second(one_second):
+    """Same trajectories to 1e-9: plant state and every logged controller signal, at every 1-ms sample."""
+    (wd, _, block), (_, _, fused) = one_second["block_diagram"], one_second["fused"]
+    assert set(block) == set(fused)
+    for name in block:
+        assert block[name].shape == fused[name].shape == (1001, block[name].shape[1]), name
+        np.testing.assert_allclose(fused[name], block[name], rtol=0, atol=1e-9, err_msg=name)
+    # the second is not trivial: the FSM passes early/late right swing and the left swing begins
+    # (heel strike of the right foot), the muscles work, the trunk moves on
+    assert set(np.unique(block["fsm_state"])) >= {0.0, 1.0, 2.0}
+    assert block["muscle_force"].max() > 500.0
+    x = block["plant_state"][:, wd.body.trunk.floating_positions_start() + 4]  # trunk x: Drake world = model forward
+    assert x[-1] - x[0] > 1.0  # at ~1.3 m/s
+
+
+def test_fused_controller_state_equals_the_block_states_after_one_second(one_second):
+    """The packed state (STATE_LAYOUT) holds what the blocks hold: muscles, filters, planner, stance buffers."""
+    (wd, ctx, _), (fd, fctx, _) = one_second["block_diagram"], one_second["fused"]
+    c = fd.controller.state(fd.controller.GetMyContextFromRoot(fctx))
+    diagram = wd.diagram
+
+    def state(system, group=0):
+        return system.GetMyContextFromRoot(ctx).get_discrete_state(group).get_value()
+
+    L = F.STATE_LAYOUT
+
+    def part(name):
+        o, n = L[name]
+        return c[o:o + n]
+
+    np.testing.assert_allclose(part("muscles"), state(wd.core.muscles), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(part("stretch_reflex"), state(wd.core.reflex), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(part("planner"), state(wd.core.planner, 0), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(part("state_estimate"), state(wd.core.estimate), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(part("balance"), state(wd.balance), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(part("fsm")[:3], state(wd.fsm, 0), rtol=0, atol=1e-9)
+    nb = fd.controller.stance_buffer_size
+    for k, leg in enumerate(("left", "right")):
+        buf = state(diagram.GetSubsystemByName(f"stance_reflexes_{leg}"))
+        np.testing.assert_allclose(c[F.C_STANCE + k * nb:F.C_STANCE + (k + 1) * nb], buf, rtol=0, atol=1e-9)
+    # and the internal model's signals at that instant
+    w = fd.controller.signals_port.Eval(fd.controller.GetMyContextFromRoot(fctx))
+    o, n = F.SIGNAL_LAYOUT["desired_torque"]
+    tau = wd.core.inv_dyn.GetOutputPort("joint_torque").Eval(wd.core.inv_dyn.GetMyContextFromRoot(ctx))
+    np.testing.assert_allclose(w[o:o + n], tau, rtol=0, atol=1e-9)
+    o, n = F.SIGNAL_LAYOUT["descending_command"]
+    u = wd.core.inv_mus.GetOutputPort("descending_command").Eval(wd.core.inv_mus.GetMyContextFromRoot(ctx))
+    np.testing.assert_allclose(w[o:o + n], u, rtol=0, atol=1e-9)
+
+
+def test_controller_is_a_scenario_choice_with_clear_errors():
+    assert W.WalkScenario().controller == "fused"
+    assert _scenario("block_diagram").controller == "block_diagram"
+    with pytest.raises(ScenarioError, match="controller"):
+        load_scenario(W.WalkScenario, None, ["controller=simulink"])
+    with pytest.raises(ScenarioError, match="force_distribution = nnls needs controller = block_diagram"):
+        load_scenario(W.WalkScenario, None, ["force_distribution=nnls"])
+    assert load_scenario(W.WalkScenario, None, ["force_distribution=nnls", "controller=block_diagram"]).force_distribution == "nnls"
+
+
+def test_walk_cli_accepts_both_controllers(tmp_path):
+    import json
+
+    from walker.cli import main
+
+    for controller in ("block_diagram", "fused"):
+        out = tmp_path / controller
+        assert main(["walk", "--duration", "0.3", "--out", str(out), "--no-replay", "--set", f"controller={controller}",
+                     "--set", "steady_after_s=0.0"]) == 0
+        s = json.loads((out / "summary.json").read_text())
+        assert s["fell"] is False and s["duration_s"] == pytest.approx(0.3)
+    # the same walk either way
+    a, b = (json.loads((tmp_path / c / "summary.json").read_text())["distance_m"] for c in ("block_diagram", "fused"))
+    assert a == pytest.approx(b, abs=1e-9)
