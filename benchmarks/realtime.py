@@ -9,10 +9,12 @@ Measured side by side in one run, so their ratio is meaningful on any machine::
   no controller can beat;
 * ``fixed_trunk_rtf`` — the full fixed-trunk diagram (planner, internal model, stretch
   reflex, 22 muscles) during the centre-out study;
-* ``walking_rtf`` — the walking diagram (default contact solver, TAMSI; the default
-  parameter set of ``walker walk``) over its first 4 s from the mid-stride initial state,
-  and ``bare_walking_plant_rtf`` the floating plant alone on the ground at the same step
-  (zero joint torques).
+* ``walking_rtf`` — what ``walker walk`` runs by default (default contact solver, TAMSI; the
+  default parameter set; the default ``controller = fused``, :mod:`walker.fused`) over its
+  first 4 s from the mid-stride initial state, ``walking_block_diagram_rtf`` the same walk with
+  ``controller = block_diagram`` (one Drake block per subsystem, the reference form; the same
+  trajectory), and ``bare_walking_plant_rtf`` the floating plant alone on the ground at the
+  same step (zero joint torques).
 
 Each figure is the best of ``--repeats`` runs (``median`` gives the medians; the VM this
 project is developed on varies by ±20 % from run to run).
@@ -88,12 +90,15 @@ def fixed_trunk(sim_time: float) -> float:
     return sim_time / (time.perf_counter() - t0)
 
 
-def walking(sim_time: float, contact_solver: str = "tamsi") -> float:
+def walking(sim_time: float, contact_solver: str = "tamsi", controller: str | None = None) -> float:
+    """The default scenario of ``walker walk`` (its default ``controller``, or the one named)."""
     from walker.studies import walking as W
     from walker.model.scenario import load_scenario
 
     # the default scenario and parameter set of `walker walk`
     overrides = [f"{k}={v}" for k, v in W.load_params_file(W.DEFAULT_PARAM_SET).items()] + [f"contact_solver={contact_solver}"]
+    if controller is not None:
+        overrides.append(f"controller={controller}")
     _, sim = W.make_simulator(load_scenario(W.WalkScenario, None, overrides))
     sim.AdvanceTo(0.05)
     t0 = time.perf_counter()
@@ -128,18 +133,22 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3, help="best of N")
     args = ap.parse_args(argv)
     _pin_one_core()
-    res = {"bare_plant_rtf": [], "fixed_trunk_rtf": [], "walking_rtf": [], "bare_walking_plant_rtf": []}
+    res = {"bare_plant_rtf": [], "fixed_trunk_rtf": [], "walking_rtf": [], "walking_block_diagram_rtf": [],
+           "bare_walking_plant_rtf": []}
     fixed_trunk(0.05)  # warm-up (numba, imports)
     walking(0.05)
+    walking(0.05, controller="block_diagram")
     for _ in range(args.repeats):
         res["bare_plant_rtf"].append(bare_plant(args.sim_time))
         res["fixed_trunk_rtf"].append(fixed_trunk(args.sim_time))
         res["walking_rtf"].append(walking(min(args.sim_time, 4.0)))
+        res["walking_block_diagram_rtf"].append(walking(min(args.sim_time, 4.0), controller="block_diagram"))
         res["bare_walking_plant_rtf"].append(bare_walking_plant(1.0))
     out = {k: max(v) for k, v in res.items()}
     out["median"] = {k: float(np.median(v)) for k, v in res.items()}
     out["fixed_trunk_over_bare_plant"] = out["fixed_trunk_rtf"] / out["bare_plant_rtf"]
     out["walking_over_bare_walking_plant"] = out["walking_rtf"] / out["bare_walking_plant_rtf"]
+    out["walking_block_diagram_over_bare_walking_plant"] = out["walking_block_diagram_rtf"] / out["bare_walking_plant_rtf"]
     out["contact_solver"] = "tamsi"
     out["samples"] = res
     out["sim_time_s"] = args.sim_time
