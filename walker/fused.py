@@ -181,12 +181,12 @@ def pack_constants(floats: dict, ints: dict) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(cf), np.concatenate([np.array(index, np.int64)] + ci)
 
 
-@njit(cache=True)
+@njit(inline="always")  # inlined: no compiled variant per constant argument
 def _fb(cf, ci, k):
     return cf[ci[2 * k]:ci[2 * k] + ci[2 * k + 1]]
 
 
-@njit(cache=True)
+@njit(inline="always")  # inlined: no compiled variant per constant argument
 def _ib(ci, k):
     o = ci[2 * (_NBF + k)]
     return ci[o:o + ci[2 * (_NBF + k) + 1]]
@@ -195,7 +195,7 @@ def _ib(ci, k):
 # --------------------------------------------------------------------------------------
 # kernels
 # --------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(inline="always")  # inlined: no compiled variant per constant argument
 def _flag(x):
     return 1.0 if x else 0.0
 
