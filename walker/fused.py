@@ -457,7 +457,7 @@ class FusedController(LeafSystem):
         (_, _, rqi, rqd, rR_PF, rp_PF, raxes, rR_MB, rp_MB, rmass, rcom, rI, ra_trunk) = r
         self._backs = stance["left"].backs
         floats = dict(fc=fc, R_PF=R_PF, p_PF=p_PF, axes=axes, R_MB=R_MB, p_MB=p_MB, R_MW=vest._R_MW, points=contact._points,
-                      xc0=inv_dyn._x, R_WM=inv_dyn._R_WM_np, rR_PF=rR_PF, rp_PF=rp_PF, raxes=raxes, rR_MB=rR_MB, rp_MB=rp_MB,
+                      xc0=inv_dyn._x0, R_WM=inv_dyn._R_WM_np, rR_PF=rR_PF, rp_PF=rp_PF, raxes=raxes, rR_MB=rR_MB, rp_MB=rp_MB,
                       rmass=rmass, rcom=rcom, rI=rI, ra_trunk=ra_trunk, F_max=_MC.F_max, q_min=lim.q_min, q_max=lim.q_max,
                       p=p, inv_lopt_l=stance["left"]._inv_lopt, inv_lopt_r=stance["right"]._inv_lopt,
                       mus=[float(_MC.h), float(_MC.K_l)])
