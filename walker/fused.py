@@ -56,7 +56,13 @@ The FSM's six outputs, state groups of the block, are functions of these four nu
 ``applied_spatial_force`` input stays free (pushes).
 
 Equality with the block diagram is tested in ``tests/test_fused.py`` (1 s of the default walk,
-plant and controller signals to 1e-9).
+plant and controller signals to 1e-9); on one machine the default 20-s walk is bit-identical.
+
+Limits: ``force_distribution = "nnls"`` (scipy) is not compiled, use the block diagram; the
+fixed-trunk diagram is not fused; block-wise analysis (a block's ports, its own context) needs
+the block diagram, :class:`FusedWalkerDiagram` has no per-block handles. The two kernels take
+about 20 s of CPU to compile the first time (then cached, ``cache=True``): numba re-optimises
+the whole call tree of each.
 """
 from __future__ import annotations
 
