@@ -149,59 +149,52 @@ N_IC = 8
 # --------------------------------------------------------------------------------------
 # packed constants: one float and one int array (numba's dispatch costs ~0.3 µs per argument)
 # --------------------------------------------------------------------------------------
-#: the float blocks of ``cf``, in order, with their shapes
+#: the float blocks of ``cf``, in order, with their shapes (``xc0``, the controller plant's state, last)
 FLOAT_BLOCKS = (
     ("fc", (N_FC,)), ("R_PF", (8, 3, 3)), ("p_PF", (8, 3)), ("axes", (8, 3)), ("R_MB", (8, 3, 3)), ("p_MB", (8, 3)),
-    ("R_MW", (3, 3)), ("points", (3, 4)), ("xc0", (-1,)), ("R_WM", (3, 3)), ("rR_PF", (8, 3, 3)), ("rp_PF", (8, 3)),
+    ("R_MW", (3, 3)), ("points", (3, 4)), ("R_WM", (3, 3)), ("rR_PF", (8, 3, 3)), ("rp_PF", (8, 3)),
     ("raxes", (8, 3)), ("rR_MB", (8, 3, 3)), ("rp_MB", (8, 3)), ("rmass", (8,)), ("rcom", (8, 3)), ("rI", (8, 3, 3)),
     ("ra_trunk", (3,)), ("F_max", (_NM,)), ("q_min", (_NJ,)), ("q_max", (_NJ,)), ("p", (53,)), ("inv_lopt_l", (_NL,)),
-    ("inv_lopt_r", (_NL,)), ("mus", (2,)),
+    ("inv_lopt_r", (_NL,)), ("mus", (2,)), ("xc0", (-1,)),
 )
-#: the int blocks of ``ci`` (after its header of (offset, size) pairs of every block)
-INT_BLOCKS = ("ic", "qj", "vj", "q_index", "cqi", "cxvi", "cvi", "rnea_qi", "rnea_qd", "backs", "chain")
-(B_FC, B_RPF, B_PPF, B_AXES, B_RMB, B_PMB, B_RMW, B_POINTS, B_XC0, B_RWM, B_RRPF, B_RPPF, B_RAXES, B_RRMB, B_RPMB, B_RMASS,
- B_RCOM, B_RI, B_RATR, B_FMAX, B_QMIN, B_QMAX, B_P, B_LOPTL, B_LOPTR, B_MUS) = range(len(FLOAT_BLOCKS))
-(J_IC, J_QJ, J_VJ, J_QINDEX, J_CQI, J_CXVI, J_CVI, J_RQI, J_RQD, J_BACKS, J_CHAIN) = range(len(INT_BLOCKS))
-_NBF = len(FLOAT_BLOCKS)
+#: the int blocks of ``ci``, in order, with their sizes
+INT_BLOCKS = (("ic", N_IC), ("qj", _NJ), ("vj", _NJ), ("q_index", _NJ), ("cqi", _NJ), ("cxvi", _NJ), ("cvi", _NJ),
+              ("rnea_qi", _NJ), ("rnea_qd", _NJ), ("backs", 4), ("chain", 2))
+
+
+def _offsets(sizes):
+    out, k = [], 0
+    for n in sizes:
+        out.append(k)
+        k += n
+    return out
+
+
+# offsets of the blocks: compile-time constants of the kernels (slicing with constants costs nothing to compile)
+(O_FC, O_RPF, O_PPF, O_AXES, O_RMB, O_PMB, O_RMW, O_POINTS, O_RWM, O_RRPF, O_RPPF, O_RAXES, O_RRMB, O_RPMB, O_RMASS, O_RCOM,
+ O_RI, O_RATR, O_FMAX, O_QMIN, O_QMAX, O_P, O_LOPTL, O_LOPTR, O_MUS, O_XC0) = _offsets(
+    [int(np.prod(shape)) if shape != (-1,) else 0 for _, shape in FLOAT_BLOCKS])
+(J_IC, J_QJ, J_VJ, J_QINDEX, J_CQI, J_CXVI, J_CVI, J_RQI, J_RQD, J_BACKS, J_CHAIN) = _offsets([n for _, n in INT_BLOCKS])
 
 
 def pack_constants(floats: dict, ints: dict) -> tuple[np.ndarray, np.ndarray]:
-    """``(cf, ci)``: the named constant arrays of :data:`FLOAT_BLOCKS` / :data:`INT_BLOCKS`, flattened
-    (values unchanged); ``ci`` starts with the (offset, size) of every float, then every int block."""
-    head = 2 * (len(FLOAT_BLOCKS) + len(INT_BLOCKS))
-    cf, ci, index = [], [], []
-    k = 0
+    """``(cf, ci)``: the named constant arrays of :data:`FLOAT_BLOCKS` / :data:`INT_BLOCKS`,
+    flattened in that order (values unchanged; sizes checked)."""
+    cf, ci = [], []
     for name, shape in FLOAT_BLOCKS:
         a = np.ascontiguousarray(floats[name], dtype=float).ravel()
         if shape != (-1,) and a.size != int(np.prod(shape)):
             raise ValueError(f"constant {name}: expected shape {shape}, got {a.size} values")
-        index += [k, a.size]
         cf.append(a)
-        k += a.size
-    k = head
-    for name in INT_BLOCKS:
+    for name, n in INT_BLOCKS:
         a = np.ascontiguousarray(ints[name], dtype=np.int64).ravel()
-        index += [k, a.size]
+        if a.size != n:
+            raise ValueError(f"constant {name}: expected {n} values, got {a.size}")
         ci.append(a)
-        k += a.size
-    return np.concatenate(cf), np.concatenate([np.array(index, np.int64)] + ci)
+    return np.concatenate(cf), np.concatenate(ci)
 
 
-@njit(inline="always")  # inlined: no compiled variant per constant argument
-def _fb(cf, ci, k):
-    return cf[ci[2 * k]:ci[2 * k] + ci[2 * k + 1]]
-
-
-@njit(inline="always")  # inlined: no compiled variant per constant argument
-def _ib(ci, k):
-    o = ci[2 * (_NBF + k)]
-    return ci[o:o + ci[2 * (_NBF + k) + 1]]
-
-
-# --------------------------------------------------------------------------------------
-# kernels
-# --------------------------------------------------------------------------------------
-@njit(inline="always")  # inlined: no compiled variant per constant argument
+@njit(inline="always")
 def _flag(x):
     return 1.0 if x else 0.0
 
@@ -214,23 +207,23 @@ def fused_signals_into(w, xp, c, cf, ci):
 
     One compiled function per path, writing into Drake's own output vector: every further level of
     compiled calls would repeat the optimisation of the whole call tree at compile time, and a
-    returned array costs numba's boxing (~1 µs) at every call.
+    returned array costs numba's boxing (~1 µs) at every call. The constants are sliced at
+    fixed offsets (:data:`FLOAT_BLOCKS`, :data:`INT_BLOCKS`).
     """
-    fc, ic, qj, vj = _fb(cf, ci, B_FC), _ib(ci, J_IC), _ib(ci, J_QJ), _ib(ci, J_VJ)
-    chain = _ib(ci, J_CHAIN)
-    iq, iv, q_index = chain[0], chain[1], _ib(ci, J_QINDEX)
-    R_PF, p_PF = _fb(cf, ci, B_RPF).reshape((8, 3, 3)), _fb(cf, ci, B_PPF).reshape((8, 3))
-    axes, R_MB = _fb(cf, ci, B_AXES).reshape((8, 3)), _fb(cf, ci, B_RMB).reshape((8, 3, 3))
-    p_MB, R_MW = _fb(cf, ci, B_PMB).reshape((8, 3)), _fb(cf, ci, B_RMW).reshape((3, 3))
-    points, xc0, R_WM_ = _fb(cf, ci, B_POINTS).reshape((3, 4)), _fb(cf, ci, B_XC0), _fb(cf, ci, B_RWM).reshape((3, 3))
-    cqi, cxvi, cvi, rnea_qi, rnea_qd = _ib(ci, J_CQI), _ib(ci, J_CXVI), _ib(ci, J_CVI), _ib(ci, J_RQI), _ib(ci, J_RQD)
-    rR_PF, rp_PF = _fb(cf, ci, B_RRPF).reshape((8, 3, 3)), _fb(cf, ci, B_RPPF).reshape((8, 3))
-    raxes, rR_MB = _fb(cf, ci, B_RAXES).reshape((8, 3)), _fb(cf, ci, B_RRMB).reshape((8, 3, 3))
-    rp_MB, rmass, rcom = _fb(cf, ci, B_RPMB).reshape((8, 3)), _fb(cf, ci, B_RMASS), _fb(cf, ci, B_RCOM).reshape((8, 3))
-    rI, ra_trunk, F_max = _fb(cf, ci, B_RI).reshape((8, 3, 3)), _fb(cf, ci, B_RATR), _fb(cf, ci, B_FMAX)
-    mus = _fb(cf, ci, B_MUS)
-    h_mus, K_l_mus = mus[0], mus[1]
-    q_min, q_max, backs, p = _fb(cf, ci, B_QMIN), _fb(cf, ci, B_QMAX), _ib(ci, J_BACKS), _fb(cf, ci, B_P)
+    fc, ic, qj, vj = cf[O_FC:O_FC + N_FC], ci[J_IC:J_IC + N_IC], ci[J_QJ:J_QJ + _NJ], ci[J_VJ:J_VJ + _NJ]
+    iq, iv, q_index = ci[J_CHAIN], ci[J_CHAIN + 1], ci[J_QINDEX:J_QINDEX + _NJ]
+    R_PF, p_PF = cf[O_RPF:O_RPF + 72].reshape((8, 3, 3)), cf[O_PPF:O_PPF + 24].reshape((8, 3))
+    axes, R_MB = cf[O_AXES:O_AXES + 24].reshape((8, 3)), cf[O_RMB:O_RMB + 72].reshape((8, 3, 3))
+    p_MB, R_MW = cf[O_PMB:O_PMB + 24].reshape((8, 3)), cf[O_RMW:O_RMW + 9].reshape((3, 3))
+    points, xc0, R_WM_ = cf[O_POINTS:O_POINTS + 12].reshape((3, 4)), cf[O_XC0:], cf[O_RWM:O_RWM + 9].reshape((3, 3))
+    cqi, cxvi, cvi = ci[J_CQI:J_CQI + _NJ], ci[J_CXVI:J_CXVI + _NJ], ci[J_CVI:J_CVI + _NJ]
+    rnea_qi, rnea_qd = ci[J_RQI:J_RQI + _NJ], ci[J_RQD:J_RQD + _NJ]
+    rR_PF, rp_PF = cf[O_RRPF:O_RRPF + 72].reshape((8, 3, 3)), cf[O_RPPF:O_RPPF + 24].reshape((8, 3))
+    raxes, rR_MB = cf[O_RAXES:O_RAXES + 24].reshape((8, 3)), cf[O_RRMB:O_RRMB + 72].reshape((8, 3, 3))
+    rp_MB, rmass, rcom = cf[O_RPMB:O_RPMB + 24].reshape((8, 3)), cf[O_RMASS:O_RMASS + 8], cf[O_RCOM:O_RCOM + 24].reshape((8, 3))
+    rI, ra_trunk, F_max = cf[O_RI:O_RI + 72].reshape((8, 3, 3)), cf[O_RATR:O_RATR + 3], cf[O_FMAX:O_FMAX + _NM]
+    h_mus, K_l_mus = cf[O_MUS], cf[O_MUS + 1]
+    q_min, q_max, backs, p = cf[O_QMIN:O_QMIN + _NJ], cf[O_QMAX:O_QMAX + _NJ], ci[J_BACKS:J_BACKS + 4], cf[O_P:O_P + 53]
     nq = ic[I_NQ]
     w[:] = 0.0
     # joint_state (MatrixGain selection)
@@ -331,8 +324,9 @@ def fused_update_into(cn, t, c, w, vdot_plant, cf, ci):
     """The controller state one period on (the ``f`` of the module docstring), written into ``cn``,
     from the state ``c`` and the outputs ``w`` (:func:`fused_signals_into`) at time ``t`` [s], with
     the plant's generalized acceleration ``vdot_plant`` (the planner's q̈)."""
-    fc, ic, vj, backs, p = _fb(cf, ci, B_FC), _ib(ci, J_IC), _ib(ci, J_VJ), _ib(ci, J_BACKS), _fb(cf, ci, B_P)
-    inv_lopt_l, inv_lopt_r = _fb(cf, ci, B_LOPTL), _fb(cf, ci, B_LOPTR)
+    fc, ic, vj = cf[O_FC:O_FC + N_FC], ci[J_IC:J_IC + N_IC], ci[J_VJ:J_VJ + _NJ]
+    backs, p = ci[J_BACKS:J_BACKS + 4], cf[O_P:O_P + 53]
+    inv_lopt_l, inv_lopt_r = cf[O_LOPTL:O_LOPTL + _NL], cf[O_LOPTR:O_LOPTR + _NL]
     cn[:] = c
     h = fc[F_H]
     # state estimate LPF (u = joint_state)
