@@ -85,23 +85,27 @@ def test_walking_objective_cost_of_a_simulate_walk_result():
     assert obj.cost_of(fell).cost == 2 * C0 - 5.0
     with pytest.raises(KeyError, match="duration_s"):
         obj.cost_of(steady)
-    # tracking: a model that walks exactly the human mean stride has zero error
-    from walker.studies.gait_analysis import human_reference_stride
+    # tracking: a model that walks exactly the human mean stride has zero error, for each reference
+    # (fukuchi2018: the four left-leg joints; myoassist: hip pitch, knee, ankle)
+    from walker.studies.human_reference import human_reference
 
-    ref = human_reference_stride()
-    t = np.arange(0, 4.0, 0.001)
-    phase = (t % 1.0) * 100
-    q = np.zeros((len(t), 8))
-    for k, j in enumerate((0, 2, 3)):
-        q[:, j] = np.interp(phase, np.arange(101), np.append(ref[:, k], ref[0, k]))
-    stride = mean_stride(t, q[:, [0, 2, 3]], [0.0, 1.0, 2.0, 3.0], strides=3)
-    np.testing.assert_allclose(stride, ref, atol=1e-9)
-    obj = WalkingObjective(WalkingCost(tracking_weight=100.0))
-    r = obj.cost_of(replace(steady, t=t, plant_state=q, q_joint_index=np.arange(8), left_heel_strike_times_s=[0.0, 1.0, 2.0, 3.0]))
-    assert r.info["tracking_rmse_rad"] < 1e-9 and r.cost == pytest.approx(C0 + 0.06)
-    r = obj.cost_of(replace(steady, t=t, plant_state=q + 0.1, q_joint_index=np.arange(8),
-                            left_heel_strike_times_s=[0.0, 1.0, 2.0, 3.0]))
-    assert r.info["tracking_rmse_rad"] == pytest.approx(0.1) and r.cost == pytest.approx(C0 + 0.06 + 10.0)
+    for name, cols in (("fukuchi2018", [0, 1, 2, 3]), ("myoassist", [0, 2, 3])):
+        ref = human_reference(name)
+        assert ref.q_columns() == cols
+        g = ref.geyer_stride()
+        t = np.arange(0, 4.0, 0.001)
+        phase = (t % 1.0) * 100
+        q = np.zeros((len(t), 8))
+        for k, j in enumerate(cols):
+            q[:, j] = np.interp(phase, np.arange(101), np.append(g[:, k], g[0, k]))
+        stride = mean_stride(t, q[:, cols], [0.0, 1.0, 2.0, 3.0], strides=3)
+        np.testing.assert_allclose(stride, g, atol=1e-9)
+        obj = WalkingObjective(WalkingCost(tracking_weight=100.0, human_reference=name))
+        r = obj.cost_of(replace(steady, t=t, plant_state=q, q_joint_index=np.arange(8), left_heel_strike_times_s=[0.0, 1.0, 2.0, 3.0]))
+        assert r.info["tracking_rmse_rad"] < 1e-9 and r.cost == pytest.approx(C0 + 0.06)
+        r = obj.cost_of(replace(steady, t=t, plant_state=q + 0.1, q_joint_index=np.arange(8),
+                                left_heel_strike_times_s=[0.0, 1.0, 2.0, 3.0]))
+        assert r.info["tracking_rmse_rad"] == pytest.approx(0.1) and r.cost == pytest.approx(C0 + 0.06 + 10.0)
 
 
 # ------------------------------------------------------------------ parameter space

@@ -7,6 +7,7 @@ import pytest
 from walker.model.params import PARAM_GROUPS, ControllerParams, params_vector
 from walker.model.scenario import ScenarioError, load_scenario
 from walker.studies import gait_analysis as G
+from walker.studies import human_reference as H
 from walker.studies import walking as W
 
 
@@ -48,12 +49,99 @@ def test_heel_strikes_and_clinical_angles_on_scripted_signals():
     assert a["ankle_dorsiflexion"][0] == pytest.approx(-np.degrees(0.2))  # plantarflexed
 
 
-def test_human_reference_matches_the_published_landmarks():
-    """shared/reference/gait/README: ~28° hip flexion at heel strike, peak swing knee flexion ~58° near 72 %."""
-    h = G.human_reference()
-    assert h["hip_flexion"][0] == pytest.approx(28, abs=3)
-    k = int(np.argmax(h["knee_flexion"]))
-    assert 65 <= k <= 78 and h["knee_flexion"][k] == pytest.approx(58, abs=5)
+def _csv_rows(name):
+    """The shipped CSV read with the csv module (independently of the loader's numpy parsing)."""
+    import csv
+
+    from walker.model.params import DATA_DIR
+
+    with open(DATA_DIR / name, newline="") as f:
+        return list(csv.reader(f))
+
+
+def test_fukuchi_loader_reads_the_shipped_csv():
+    """Rows read independently from ``human_gait_fukuchi2018.csv`` (a copy of shared/reference/gait)."""
+    rows = _csv_rows("human_gait_fukuchi2018.csv")
+    head, rows = rows[0], rows[1:]
+    assert len(rows) == 101
+    ref = H.human_reference("fukuchi2018")
+    assert H.human_reference().name == H.DEFAULT_REFERENCE == "fukuchi2018"
+    assert ref.joints == H.CLINICAL
+    for i in (0, 17, 66, 74, 100):
+        r = dict(zip(head, map(float, rows[i])))
+        assert ref.percent[i] == r["percent"] == i
+        for k in H.CLINICAL:
+            assert ref.mean[k][i] == pytest.approx(r[f"{k}_mean"], abs=1e-12)
+            assert ref.sd[k][i] == pytest.approx(r[f"{k}_sd"], abs=1e-12)
+    assert ref.mean["knee_flexion"][74] == pytest.approx(62.3, abs=0.05)  # README key value
+
+
+def test_myoassist_loader_converts_the_geyer_radians():
+    """MyoAssist rows (rad, Geyer: hip and knee pi = straight, ankle pi/2 = neutral) become clinical degrees;
+    the 100-row cycle is closed at 100 % by its first row; no hip adduction, no SD."""
+    rows = [list(map(float, r)) for r in _csv_rows("human_gait_myoassist.csv")]
+    ref = H.human_reference("myoassist")
+    assert ref.joints == ("hip_flexion", "knee_flexion", "ankle_dorsiflexion") and ref.sd == {}
+    for i in (0, 30, 72, 99):
+        assert ref.mean["hip_flexion"][i] == pytest.approx(180.0 - np.degrees(rows[i][1]), abs=1e-9)
+        assert ref.mean["knee_flexion"][i] == pytest.approx(180.0 - np.degrees(rows[i][2]), abs=1e-9)
+        assert ref.mean["ankle_dorsiflexion"][i] == pytest.approx(90.0 - np.degrees(rows[i][3]), abs=1e-9)
+    assert ref.mean["knee_flexion"][100] == ref.mean["knee_flexion"][0]
+    # shared/reference/gait/README: ~28° hip flexion at heel strike, peak swing knee flexion ~58° near 72 %
+    assert ref.mean["hip_flexion"][0] == pytest.approx(28, abs=3)
+    k = int(np.argmax(ref.mean["knee_flexion"]))
+    assert 65 <= k <= 78 and ref.mean["knee_flexion"][k] == pytest.approx(58, abs=5)
+    with pytest.raises(ValueError, match="human_reference = 'winter' is not a known human reference"):
+        H.human_reference("winter")
+
+
+def test_fukuchi_signs_are_clinical():
+    """Flexion, adduction, dorsiflexion positive: the stance hip adducts in loading response and abducts in
+    swing; the knee flexes in swing; the ankle plantarflexes at push-off and dorsiflexes in late stance."""
+    h = H.human_reference("fukuchi2018").mean
+    assert 10 <= int(np.argmax(h["hip_adduction"])) <= 25 and h["hip_adduction"].max() > 4.0
+    assert 55 <= int(np.argmin(h["hip_adduction"])) <= 75 and h["hip_adduction"].min() < -5.0
+    assert h["hip_flexion"][0] > 20.0 and h["hip_flexion"][50] < 0.0  # flexed at heel strike, extended at 50 %
+    assert 60 <= int(np.argmin(h["ankle_dorsiflexion"])) <= 70 and h["ankle_dorsiflexion"].min() < -10.0
+    assert 40 <= int(np.argmax(h["ankle_dorsiflexion"][:60])) <= 50
+
+
+def test_model_hip_roll_maps_to_clinical_adduction():
+    """A known pose on the Drake plant: a positive hip roll moves the left ankle away from the midline
+    (abduction), so its clinical hip adduction is negative; the same for the right leg."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    from walker.body.plant import add_body
+
+    body = add_body(DiagramBuilder(), time_step=0.0, fixed_trunk=True)
+    pc = body.plant.CreateDefaultContext()
+    q = np.array([np.pi, 0.0, np.pi, np.pi / 2] * 2)
+    body.set_joint_state(pc, q)
+    hip, ankle0 = body.hip_positions(pc), body.ankle_positions(pc)
+    q[[1, 5]] = 0.2
+    body.set_joint_state(pc, q)
+    ankle = body.ankle_positions(pc)
+    # model axes: z right; the left leg's midline side is +z, the right leg's is -z
+    assert ankle[0, 2] < ankle0[0, 2] < hip[0, 2] + 1e-9 and ankle[1, 2] > ankle0[1, 2] > hip[1, 2] - 1e-9
+    for leg in ("left", "right"):
+        assert G.clinical_angles(q[None], leg)["hip_adduction"][0] == pytest.approx(-np.degrees(0.2))
+
+
+def test_joint_nrmse_against_the_human_reference_closed_forms():
+    """nRMSE = RMSE(model mean − human mean) / range(human mean) over the 101 points: 0 for the human mean
+    itself, |c| / range for a curve shifted by c, std / range for a flat curve at the human mean's mean."""
+    ref = H.human_reference("fukuchi2018")
+    assert H.joint_nrmse(ref.mean, ref) == {k: 0.0 for k in H.CLINICAL}
+    rng = {k: ref.mean[k].max() - ref.mean[k].min() for k in H.CLINICAL}
+    assert rng["hip_adduction"] == pytest.approx(13.2, abs=0.1) and rng["hip_flexion"] == pytest.approx(40.4, abs=0.1)
+    shifted = H.joint_nrmse({k: ref.mean[k] + 3.0 for k in H.CLINICAL}, ref)
+    for k in H.CLINICAL:
+        assert shifted[k] == pytest.approx(3.0 / rng[k], rel=1e-12)
+        flat = H.joint_nrmse({j: np.full(101, ref.mean[j].mean()) for j in H.CLINICAL}, ref)[k]
+        assert flat == pytest.approx(np.std(ref.mean[k]) / rng[k], rel=1e-12)
+    # a mean-only reference without hip adduction reports None there
+    my = H.human_reference("myoassist")
+    assert H.joint_nrmse({k: np.zeros(101) for k in H.CLINICAL}, my)["hip_adduction"] is None
 
 
 @pytest.fixture(scope="module")
@@ -102,6 +190,13 @@ def test_walk_cli_writes_summary_and_gait_cycle(tmp_path):
         assert k in s, k
     assert set(s["joint_rmse_normalized"]) == {"hip_flexion", "hip_adduction", "knee_flexion", "ankle_dorsiflexion"}
     assert s["paper"]["joint_rmse_normalized"]["hip_flexion"] == 0.085
+    # the default human reference is Fukuchi 2018: all four joints, the MyoAssist comparison beside it
+    assert s["human_reference"]["name"] == "fukuchi2018" and "10.7717/peerj.4640" in s["human_reference"]["citation"]
+    by_ref = s["joint_rmse_normalized_by_reference"]
+    assert s["joint_rmse_normalized"]["hip_adduction"] > 0.0
+    assert by_ref["fukuchi2018"]["nrmse"] == s["joint_rmse_normalized"]
+    assert by_ref["myoassist"]["nrmse"]["hip_adduction"] is None
+    assert 0.0 <= by_ref["fukuchi2018"]["within_2sd"]["knee_flexion"] <= 1.0
     hr = s["human_range"]["cadence_steps_per_min"]
     assert hr["range"] == pytest.approx([114.7 - 11.2, 114.7 + 11.2])
     assert hr["inside"] == (hr["range"][0] <= s["cadence_steps_per_min"] <= hr["range"][1])

@@ -5,13 +5,12 @@ Joint angles are reported in the clinical convention (flexion, adduction, dorsif
 positive): hip flexion = 180° − qHP, hip adduction = −qHR, knee flexion = 180° − qK,
 ankle dorsiflexion = 90° − qA (MODEL_SPEC App. C, with hip roll abduction-positive).
 
-Joint RMSE against the human reference (``walker/model/data/human_gait_kinematics.csv``, the
-MyoAssist mean curves, Apache-2.0) is normalised by the human range of motion over the
-cycle: ``nRMSE = RMSE(model mean cycle − human) / (max − min of the human curve)``. The
-shipped reference has no hip adduction curve, so that entry is ``null``. The human data are
-read once (:func:`_human_csv`) for both the analysis (:func:`human_reference`, 101 points of
-a closed cycle) and the tuning's tracking term (:func:`human_reference_stride`,
-:func:`mean_stride`).
+Joint RMSE against a human reference (:mod:`walker.studies.human_reference`, the one loader:
+``fukuchi2018`` by default, all four joints with SDs; ``myoassist`` as an option, sagittal joints
+only) is normalised by the human range of motion over the cycle:
+``nRMSE = RMSE(model mean cycle − human mean) / (max − min of the human mean)``; a joint the
+reference lacks is ``null``. The tuning's tracking term uses the same loader with
+:func:`mean_stride`.
 """
 from __future__ import annotations
 
@@ -21,7 +20,8 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
 from ..body.plant import add_body
-from ..model.params import DATA_DIR, LEGS, raw
+from ..model.params import LEGS, raw
+from .human_reference import CLINICAL, DEFAULT_REFERENCE, human_reference, joint_nrmse
 
 
 def heel_strikes(flag: np.ndarray, min_off_samples: int = 1) -> np.ndarray:
@@ -85,34 +85,6 @@ def clinical_angles(q8: np.ndarray, leg: str = "left") -> dict:
     }
 
 
-CLINICAL = ("hip_flexion", "hip_adduction", "knee_flexion", "ankle_dorsiflexion")
-
-
-@functools.lru_cache(maxsize=1)
-def _human_csv() -> np.ndarray:
-    """``walker/model/data/human_gait_kinematics.csv`` (100 rows, 0..99 % of the cycle from heel
-    strike; columns trunk, hip, knee, ankle, other leg; rad, Geyer convention), read once."""
-    d = np.loadtxt(DATA_DIR / "human_gait_kinematics.csv", delimiter=",")
-    d.setflags(write=False)
-    return d
-
-
-def human_reference() -> dict:
-    """Human mean curves over the gait cycle (101 points, 0..100 %), clinical convention [deg].
-
-    Source: ``walker/model/data/human_gait_kinematics.csv`` (MyoAssist reference, Apache-2.0; 100 rows
-    0..99 % in the Geyer convention: trunk, hip, knee, ankle, other leg); the cycle is closed by
-    appending the first row at 100 %.
-    """
-    d = _human_csv()
-    d = np.vstack([d, d[:1]])
-    return {
-        "hip_flexion": np.degrees(np.pi - d[:, 1]),
-        "knee_flexion": np.degrees(np.pi - d[:, 2]),
-        "ankle_dorsiflexion": np.degrees(np.pi / 2 - d[:, 3]),
-    }
-
-
 def mean_stride(t, angles, heel_strikes, strides: int, samples: int = 100) -> np.ndarray:
     """Mean of the last ``strides`` strides between consecutive heel strikes, each resampled
     at ``samples`` points from 0 to 99 % of the stride: (samples, n_signals), or an empty
@@ -130,17 +102,9 @@ def mean_stride(t, angles, heel_strikes, strides: int, samples: int = 100) -> np
     return np.mean(curves, axis=0)
 
 
-def human_reference_stride() -> np.ndarray:
-    """Mean human stride (100, 3): left hip, knee, ankle [rad, Geyer convention] from heel strike.
-
-    Columns 1-3 of ``walker/model/data/human_gait_kinematics.csv`` (MyoAssist, Apache-2.0;
-    ``walker/model/data/README.md``).
-    """
-    return _human_csv()[:, 1:4].copy()
-
-
-def analyse_gait(res, steady_after: float) -> dict:
-    """Spatio-temporal measures, gait cycles and joint nRMSE against the human reference of a
+def analyse_gait(res, steady_after: float, reference: str = DEFAULT_REFERENCE) -> dict:
+    """Spatio-temporal measures, gait cycles and joint nRMSE against the human reference ``reference``
+    (a name of :data:`walker.studies.human_reference.REFERENCES`) of a
     :class:`walker.studies.walking.WalkResult` (its logs after ``steady_after`` [s])."""
     t, x = res.t, res.plant_state
     q8 = res.joint_angles
@@ -186,15 +150,7 @@ def analyse_gait(res, steady_after: float) -> dict:
                 cycles[k].append(np.interp(tt, t[a : b + 1], ang[k][a : b + 1]))
         out["gait_cycle"] = {"percent": pct, **{k: (np.mean(v, axis=0), np.std(v, axis=0)) for k, v in cycles.items()}}
         out["n_cycles"] = len(L) - 1
-        hum = human_reference()
-        nr = {}
-        for k in CLINICAL:
-            if k in hum:
-                h = hum[k]
-                nr[k] = float(np.sqrt(np.mean((out["gait_cycle"][k][0] - h) ** 2)) / (h.max() - h.min()))
-            else:
-                nr[k] = None
-        out["joint_rmse_normalized"] = nr
+        out["joint_rmse_normalized"] = joint_nrmse({k: out["gait_cycle"][k][0] for k in CLINICAL}, human_reference(reference))
     else:
         out.update(speed_m_s=None, cadence_steps_per_min=None, step_length_m=None, step_width_m=None, stance_fraction=None,
                    double_support_fraction=None,

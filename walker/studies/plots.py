@@ -105,27 +105,35 @@ def muscle_signals(path, t, stimulation, force, names, title=""):
     return _save(fig, path, 110, title)
 
 
-def gait_cycle(path, gc: dict, human: dict, summary: dict):
-    """Paper Fig. 2: model joint angles over the gait cycle (mean ± SD) over the human reference."""
+def gait_cycle(path, gc: dict, human, summary: dict):
+    """Paper Fig. 2: model joint angles over the gait cycle (mean ± SD across cycles, blue) beside the
+    human reference ``human`` (a :class:`walker.studies.human_reference.HumanReference`: mean ± SD
+    across participants, orange, where the reference has an SD)."""
     labels = {"hip_flexion": "hip flexion", "hip_adduction": "hip adduction", "knee_flexion": "knee flexion",
               "ankle_dorsiflexion": "ankle dorsiflexion"}
     fig, axes = plt.subplots(1, 4, figsize=(15, 3.8))
     pct = gc["percent"]
     for ax, k in zip(axes, labels):
+        if k in human.mean:
+            h = human.mean[k]
+            if k in human.sd:
+                ax.fill_between(human.percent, h - human.sd[k], h + human.sd[k], color="tab:orange", alpha=0.25, lw=0)
+            ax.plot(human.percent, h, color="tab:orange", lw=1.5,
+                    label=f"human {human.name} (mean ± SD)" if human.sd else f"human {human.name} (mean)")
         m, sd = gc[k]
         ax.fill_between(pct, m - sd, m + sd, color="tab:blue", alpha=0.25, lw=0)
         ax.plot(pct, m, color="tab:blue", lw=1.5, label="model (mean ± SD)")
-        if k in human:
-            ax.plot(pct, human[k], color="k", ls="--", lw=1.2, label="human reference")
         nr = summary["joint_rmse_normalized"].get(k)
         paper = summary["paper"]["joint_rmse_normalized"].get(k)
-        ax.set_title(f"{labels[k]}\nnRMSE {nr:.3f} (paper {paper})" if nr is not None else f"{labels[k]}\n(no human reference)", fontsize=10)
+        ax.set_title(f"{labels[k]}\nnRMSE {nr:.3f} (paper {paper})" if nr is not None
+                     else f"{labels[k]}\n(not in the {human.name} reference)", fontsize=10)
         ax.set_xlabel("gait cycle [%] (left heel strike)")
         ax.set_ylabel("deg")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     sp = summary.get("speed_m_s")
-    return _save(fig, path, 120, f"steady walking, {summary.get('n_cycles', 0)} cycles" + (f", {sp:.2f} m/s" if sp else ""))
+    return _save(fig, path, 120, f"steady walking, {summary.get('n_cycles', 0)} cycles" + (f", {sp:.2f} m/s" if sp else "")
+                 + f"; human reference {human.name}; + flexion, adduction, dorsiflexion")
 
 
 def walking_timeseries(path, t, p_T, contact, angles: dict, summary: dict):

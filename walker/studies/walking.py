@@ -6,7 +6,9 @@ parameter file says otherwise, stops cleanly on the failure conditions of §2.8 
 t = … s: trunk height below 1 m"), and writes the gait analysis of :func:`analyse_gait`.
 
 The analysis (gait events, clinical angles, nRMSE against the human reference) is
-:mod:`walker.studies.gait_analysis`; the 53 parameters' type and tuning groups are
+:mod:`walker.studies.gait_analysis`; the human reference (``human_reference``: ``fukuchi2018``, the
+paper's own source with all four joints and SDs, by default; ``myoassist`` as an option) is loaded by
+:mod:`walker.studies.human_reference`; the 53 parameters' type and tuning groups are
 :class:`walker.model.params.ControllerParams` and :data:`walker.model.params.PARAM_GROUPS`.
 """
 import json
@@ -27,7 +29,8 @@ from ..model.params import DATA_DIR, LEGS, MUSCLE_NAMES, PARAM_GROUPS, PARAM_NAM
 from ..model.scenario import ScenarioError, dump_scenario, field
 from . import plots
 from .animation import write_replay
-from .gait_analysis import (CLINICAL, analyse_gait, clinical_angles, heel_strike_indices, human_reference, markers_at)
+from .gait_analysis import CLINICAL, analyse_gait, clinical_angles, heel_strike_indices, markers_at
+from .human_reference import DEFAULT_REFERENCE, REFERENCES, human_reference, joint_nrmse
 from .reporting import advance_monitored, jsonable, progress_printer
 
 
@@ -77,6 +80,9 @@ class WalkScenario:
     steady_after_s: float = field(4.0, range=(0.0, 3600.0), doc="gait analysis ignores the start-up before this time")
     log_period_s: float = field(1e-3, range=(5e-4, 0.05), doc="a whole multiple of period_s")
     replay_fps: float = field(50.0, range=(1.0, 200.0))
+    human_reference: str = field(DEFAULT_REFERENCE, choices=REFERENCES,
+                                 doc="human curves of the joint nRMSE and the gait-cycle figure: fukuchi2018 (24 young "
+                                     "adults, mean ± SD, four joints) or myoassist (mean only, no hip adduction)")
     params: ControllerParams = field(ControllerParams())
 
     def check(self):
@@ -262,6 +268,27 @@ def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> Walk
 
 
 # ------------------------------------------------------------------------ outputs
+def reference_comparison(gait: dict) -> dict:
+    """``{reference: {"nrmse": {joint: …}, "within_2sd": {joint: …}}}`` of the model's mean cycle against
+    every shipped human reference; ``within_2sd`` is the fraction of the 101 cycle points at which the
+    model mean lies inside the human mean ± 2 SD (``None`` for a mean-only reference or a missing joint)."""
+    gc = gait.get("gait_cycle")
+    if gc is None:
+        return {name: None for name in REFERENCES}
+    out = {}
+    for name in REFERENCES:
+        ref = human_reference(name)
+        within = {}
+        for k in CLINICAL:
+            if k in ref.sd:
+                d = np.abs(gc[k][0] - ref.mean[k])
+                within[k] = float(np.mean(d <= 2.0 * ref.sd[k]))
+            else:
+                within[k] = None
+        out[name] = {"nrmse": joint_nrmse({k: gc[k][0] for k in CLINICAL}, ref), "within_2sd": within}
+    return out
+
+
 def write_mot(path, t, angles: dict):
     """OpenSim motion file of clinical joint angles (degrees) of both legs."""
     names = list(angles)
@@ -282,13 +309,16 @@ def run_walk(scn: WalkScenario, out_dir, *, replay: bool = True, quiet: bool = F
         sys.stderr.write(f"\nfell at t = {res.fall_time_s:.3f} s: {res.fall_reason}\n")
     if res.stop_reason and not quiet:
         sys.stderr.write(f"\nstopped: {res.stop_reason}\n")
-    gait = analyse_gait(res, min(scn.steady_after_s, 0.5 * res.duration_s))
+    gait = analyse_gait(res, min(scn.steady_after_s, 0.5 * res.duration_s), reference=scn.human_reference)
+    ref = human_reference(scn.human_reference)
     summary = {
         "fell": res.fell, "fall_time_s": res.fall_time_s, "fall_reason": res.fall_reason,
         "stop_reason": res.stop_reason,
         "duration_s": res.duration_s, "distance_m": res.distance_m,
         **{k: gait[k] for k in ("speed_m_s", "cadence_steps_per_min", "step_length_m", "step_width_m", "stance_fraction",
                                 "double_support_fraction", "n_steps", "joint_rmse_normalized", "n_cycles", "steady_after_s")},
+        "human_reference": {"name": ref.name, "citation": ref.citation},
+        "joint_rmse_normalized_by_reference": reference_comparison(gait),
         "human": {k: {"mean": m, "sd": sd} for k, (m, sd) in HUMAN.items()}, "paper": PAPER,
         "wall_s": res.wall_s, "realtime_factor": res.duration_s / max(res.wall_s, 1e-9),
     }
@@ -301,7 +331,7 @@ def run_walk(scn: WalkScenario, out_dir, *, replay: bool = True, quiet: bool = F
         cols = ["percent"] + [f"{k}_deg_{s}" for k in CLINICAL for s in ("mean", "sd")]
         table = np.column_stack([gc["percent"]] + [c for k in CLINICAL for c in gc[k]])
         np.savetxt(out / "gait_cycle.csv", table, delimiter=",", header=",".join(cols), comments="", fmt="%.5f")
-        plots.gait_cycle(out / "gait_cycle.png", gc, human_reference(), summary)
+        plots.gait_cycle(out / "gait_cycle.png", gc, ref, summary)
     np.savez_compressed(out / "timeseries.npz", t=t, plant_state=x, q=q8, contact=res.contact, fsm_state=res.fsm_state,
                         stimulation=res.stimulation, muscle_force=res.muscle_force, body_sensors=res.body_sensors,
                         muscle_names=np.array(MUSCLE_NAMES))

@@ -38,7 +38,8 @@ from dataclasses import field as dc_field
 import numpy as np
 
 from ..model.scenario import field
-from ..studies.gait_analysis import human_reference_stride, mean_stride
+from ..studies.gait_analysis import mean_stride
+from ..studies.human_reference import DEFAULT_REFERENCE, REFERENCES, human_reference
 
 #: paper eq. 22 normalisation constant c₀
 C0 = 1e3
@@ -328,8 +329,11 @@ class WalkingCost:
     * speed: ``(v - target_speed)²`` [m²/s²], v = ``speed_m_s`` or ``distance_m / duration_s``;
     * effort: mean over time and muscles of the squared activation (``effort``, ``activation``,
       else the stimulation);
-    * tracking: RMSE [rad] of the mean left stride (hip pitch, knee, ankle) against the human
-      reference of :func:`human_reference_stride`;
+    * tracking: RMSE [rad] of the mean left stride against the mean of the human reference
+      ``human_reference`` (:mod:`walker.studies.human_reference`), over the joints that reference
+      has: hip pitch, hip roll, knee and ankle for ``fukuchi2018``, hip pitch, knee and ankle for
+      ``myoassist`` (the clinical angles are the Geyer angles with a sign flip and an offset, so
+      the RMSE is the same in either convention);
     * end speed: ``(v_end − target_speed)²`` with v_end the trunk-COM speed over the last left
       stride (markers at the last two left heel strikes): a gait that slowly runs down is
       penalised although it is still up at the end of the evaluation;
@@ -348,6 +352,8 @@ class WalkingCost:
     target_speed_m_s: float = field(1.24, range=(0.0, 5.0), doc="1.24 m/s: Fukuchi et al. 2018, comfortable speed")
     effort_weight: float = field(0.0, range=(0.0, 1e6), doc="weight of the mean squared activation")
     tracking_weight: float = field(0.0, range=(0.0, 1e6), doc="weight of the stride RMSE against the human reference [1/rad]")
+    human_reference: str = field(DEFAULT_REFERENCE, choices=REFERENCES,
+                                 doc="human curves of the tracking term (walker.studies.human_reference)")
     gait_weight: float = field(0.0, range=(0.0, 1e6), doc="weight of z_cadence² + z_stance² against the human means and SDs")
     end_speed_weight: float = field(0.0, range=(0.0, 1e6),
                                     doc="weight of (v_end - target_speed)² [s²/m²], v_end over the last left stride")
@@ -460,10 +466,11 @@ class WalkingObjective(Objective):
             if c.tracking_weight:
                 t = np.asarray(_need(res, "t", "tracking"), float)
                 _need(res, "plant_state", "tracking")
-                q = res.joint_angles[:, [0, 2, 3]]
+                ref = human_reference(c.human_reference)
+                q = res.joint_angles[:, ref.q_columns()]
                 hs = np.asarray(_need(res, "left_heel_strike_times_s", "tracking"), float)
                 stride = mean_stride(t, q, hs, c.steady_intervals)
-                rmse = float(np.sqrt(np.mean((stride - human_reference_stride()) ** 2))) if len(stride) else math.pi
+                rmse = float(np.sqrt(np.mean((stride - ref.geyer_stride()) ** 2))) if len(stride) else math.pi
                 info["tracking_rmse_rad"] = rmse
                 info["tracking_term"] = c.tracking_weight * rmse
                 cost += info["tracking_term"]
@@ -528,6 +535,6 @@ def get_objective(name: str, config=None) -> Objective:
     return OBJECTIVES[name](config)
 
 
-__all__ = ["C0", "FAIL_COST", "MARKERS", "d_steady", "paper_cost", "mean_stride", "human_reference_stride", "EvalResult",
+__all__ = ["C0", "FAIL_COST", "MARKERS", "d_steady", "paper_cost", "mean_stride", "EvalResult",
            "Objective", "QuadraticObjective", "QuadraticScenario", "QUADRATIC_OPTIMUM", "ReachObjective", "ReachCost",
            "WalkingObjective", "WalkingCost", "OBJECTIVES", "get_objective"]
