@@ -4,6 +4,7 @@
 
     walker reach {center-out,sinusoid,random} [--out DIR] [--scenario FILE] [--set key=value ...]
     walker diagram [--out DIR]
+    walker replay-shot RUN_DIR [--at start end 7.5 ...] [--out DIR] [--size 1280x720]
     walker tune [--objective NAME] [--params NAME ...] [--workers W | --scheduler ADDRESS] [--out DIR] [--resume] ...
 
 Each command imports its study when it runs (the lazy imports below): a command loads and
@@ -52,10 +53,48 @@ def _walk(args) -> int:
     out = Path(args.out or "runs/walk")
     s = run_walk(scn, out, replay=not args.no_replay)
     keys = ("fell", "fall_time_s", "fall_reason", "stop_reason", "duration_s", "distance_m", "speed_m_s", "cadence_steps_per_min",
-            "step_length_m", "step_width_m", "stance_fraction", "double_support_fraction", "n_steps", "joint_rmse_normalized", "paper",
-            "human_range")
+            "step_length_m", "step_width_m", "stance_fraction", "double_support_fraction", "n_steps", "joint_rmse_normalized", "human_reference",
+            "paper", "human_range")
     print(json.dumps(jsonable({k: s[k] for k in keys}), indent=2))
     print(f"wrote {out}/", file=sys.stderr)
+    return 0
+
+
+def _replay_shot(args) -> int:
+    from .studies.animation import screenshot
+
+    run = Path(args.run)
+    html = run / "replay.html" if run.is_dir() else run
+    if not html.is_file():
+        print(f"walker replay-shot: {html} does not exist (a run folder of walker walk/reach with its replay.html, "
+              f"or the HTML file itself)", file=sys.stderr)
+        return 2
+    try:
+        w, h = (int(v) for v in args.size.lower().split("x"))
+        if not (64 <= w <= 4096 and 64 <= h <= 4096):
+            raise ValueError
+    except ValueError:
+        print(f"walker replay-shot: --size {args.size!r} must be WIDTHxHEIGHT, each 64..4096 pixels", file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else html.parent
+    for at in args.at:
+        if at in ("start", "end"):
+            t, name = (0.0, "start") if at == "start" else (1e9, "end")  # the viewer clamps a seek to the recording
+        else:
+            try:
+                t = float(at)
+            except ValueError:
+                print(f"walker replay-shot: --at {at!r} must be 'start', 'end' or a time in seconds", file=sys.stderr)
+                return 2
+            if t < 0:
+                print(f"walker replay-shot: --at {at!r} must be >= 0 s", file=sys.stderr)
+                return 2
+            name = f"t{t:g}s"
+        try:
+            print(screenshot(html, out / f"replay_{name}.png", t, size=(w, h)))
+        except (FileNotFoundError, RuntimeError) as e:
+            print(f"walker replay-shot: {e}", file=sys.stderr)
+            return 1
     return 0
 
 
@@ -92,6 +131,13 @@ def main(argv=None) -> int:
     d = sub.add_parser("diagram", help="regenerate diagrams/ (Graphviz .dot and .svg of each diagram)")
     d.add_argument("--out", default="diagrams")
     d.set_defaults(func=_diagram)
+    s = sub.add_parser("replay-shot", help="screenshots of a run's replay.html in headless Chromium (start, end or any time)")
+    s.add_argument("run", metavar="RUN_DIR", help="output folder of walker walk / walker reach (or a replay HTML file)")
+    s.add_argument("--at", nargs="+", default=["start", "end"], metavar="T",
+                   help="'start', 'end' or seconds into the replay (default: start end); writes replay_<T>.png")
+    s.add_argument("--out", help="folder of the PNGs (default: the run folder)")
+    s.add_argument("--size", default="1280x720", help="window size WIDTHxHEIGHT in pixels (default 1280x720)")
+    s.set_defaults(func=_replay_shot)
     from .tuning.run import add_parser as add_tune_parser  # CMA-ES tuning: walker/tuning/
 
     add_tune_parser(sub)
