@@ -6,10 +6,12 @@ muscle_substeps: 0
 state_estimate_start: as_built
 reflex_filters: as_built
 step_duration_s: 0.5
+double_support_s: 0.0
 initial_speed_m_s: 1.3
 steady_after_s: 4.0
 log_period_s: 0.001
 replay_fps: 50.0
+human_reference: fukuchi2018
 params:
   S0_HFL: 0.000466988281946
   S0_GLU: 0.00466883690863

@@ -11,6 +11,7 @@ initial_speed_m_s: 1.3
 steady_after_s: 4.0
 log_period_s: 0.001
 replay_fps: 50.0
+human_reference: fukuchi2018
 params:
   S0_HFL: 0.000466988281946
   S0_GLU: 0.00466883690863
