@@ -1,6 +1,7 @@
 duration_s: 100.0
 period_s: 0.001
 contact_solver: tamsi
+controller: fused
 force_distribution: as_built
 muscle_substeps: 0
 state_estimate_start: as_built
