@@ -6,6 +6,7 @@
     walker diagram [--out DIR]
     walker replay-shot RUN_DIR [--at start end 7.5 ...] [--out DIR] [--size 1280x720]
     walker tune [--objective NAME] [--params NAME ...] [--workers W | --scheduler ADDRESS] [--out DIR] [--resume] ...
+    walker push [--direction D ...] [--onsets N] [--params NAME] [--workers W] [--out DIR] [--set key=value ...]
 
 Each command imports its study when it runs (the lazy imports below): a command loads and
 compiles only what it needs, and ``walker --help`` answers quickly.
@@ -98,6 +99,12 @@ def _replay_shot(args) -> int:
     return 0
 
 
+def _push(args) -> int:
+    from .studies.push import run_cli
+
+    return run_cli(args)
+
+
 def _diagram(args) -> int:
     from .diagrams import write_diagrams
 
@@ -141,6 +148,22 @@ def main(argv=None) -> int:
     from .tuning.run import add_parser as add_tune_parser  # CMA-ES tuning: walker/tuning/
 
     add_tune_parser(sub)
+    p = sub.add_parser(
+        "push", help="push recovery: largest 0.2-s trunk push survived per direction (paper 'Robustness')",
+        description="The paper's push protocol (50 N steps until a fall, then 5 N steps) at several heel strikes of steady "
+                    "walking; writes summary.json (min and median over onsets beside the paper's), trials.csv and a "
+                    "figure per direction. Definitions: walker/studies/push.py.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--direction", action="append", metavar="{forward,backward,medial,lateral}",
+                   help="push direction (repeat; default all four)")
+    p.add_argument("--onsets", type=int, help="heel strikes at which the protocol is repeated (default 4, legs alternate)")
+    p.add_argument("--params", default="drake", help="controller parameter set or YAML file, as for walker walk")
+    p.add_argument("--workers", type=int, default=2, help="worker processes (1 = in this process)")
+    p.add_argument("--scenario", help="YAML scenario file (see scenario.yaml in any output folder)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scenario field, e.g. --set survive_s=6 --set walk.contact_solver=sap")
+    p.add_argument("--out", help="output folder (default runs/push)")
+    p.set_defaults(func=_push)
     args = ap.parse_args(argv)
     return args.func(args)
 

@@ -27,6 +27,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, Demultiplexer, LogVectorOutput, MatrixGain
 
 from .body import plant as body_mod
+from .body.perturbation import PushPulse
 from .model.params import N_JOINTS, N_MUSCLES, initial_joint_angles, mat_file, raw
 from .muscles.mtu import SIGNALS, MuscleBank, MuscleTorques, MusculoskeletalGeometry, mtu_lengths
 from .sensors.contact import ContactSensor
@@ -231,6 +232,8 @@ class WalkerDiagram:
     balance: object
     loggers: dict
     period: float
+    #: the :class:`walker.body.perturbation.PushPulse` on the trunk (``build_walker(push=True)``), else None
+    push: object = None
 
     def initialize(self, context, *, reflex_filters: str = "as_built", forward_speed: float | None = None):
         """The walking initial state of MODEL_SPEC §2.9: mid-stride at 1.3 m/s, left foot down.
@@ -290,7 +293,7 @@ def set_walking_initial_plant_state(body, plant_context, forward_speed: float | 
 def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_substeps: int | None = None,
                  force_distribution: str = "as_built", params=None, log_period: float | None = None,
                  state_estimate_start: str = "as_built", step_duration: float | None = None,
-                 double_support: float = 0.0) -> WalkerDiagram:
+                 double_support: float = 0.0, push: bool = False) -> WalkerDiagram:
     """The walking model (MODEL_SPEC §1.2): free body on the ground, spinal and supraspinal layers.
 
     Signal flow in addition to :func:`build_fixed_trunk`::
@@ -308,7 +311,9 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_
     ``init_q_del`` with channels 7–8 (right knee, ankle) at 0 and q̂̇ = 0 (§2.9, §8 item 9),
     ``"settled"`` at q(0). ``step_duration``: the state machine's StepDur [s] (default 0.5 s,
     as built; :class:`walker.supraspinal.state_machine.GaitStateMachine`). ``double_support`` [s]: how long after a
-    heel strike the trailing leg keeps its stance reflexes (0 as built).
+    heel strike the trailing leg keeps its stance reflexes (0 as built). ``push``: add a
+    :class:`walker.body.perturbation.PushPulse` at the trunk's COM (``applied_spatial_force``; no
+    pulse until its parameter is set).
     """
     check_contact_solver(contact_solver)
     x0 = state_estimate_initial(state_estimate_start)
@@ -357,9 +362,13 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_
         "muscle_force": core.signals["force"],
         "body_sensors": vest.body_sensors,
     }, period if log_period is None else log_period)
+    pulse = None
+    if push:
+        pulse = builder.AddNamedSystem("push", PushPulse(body.trunk.index(), period))
+        builder.Connect(pulse.GetOutputPort("spatial_force"), body.plant.get_applied_spatial_force_input_port())
     diagram = builder.Build()
     diagram.set_name("walker")
-    return WalkerDiagram(diagram, body, body.plant, core, fsm, balance, loggers, period)
+    return WalkerDiagram(diagram, body, body.plant, core, fsm, balance, loggers, period, pulse)
 
 
 def write_diagrams(out_dir) -> list:

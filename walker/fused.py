@@ -74,6 +74,7 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, LogVectorOutput
 
 from .body import plant as body_mod
+from .body.perturbation import PushPulse
 from .body.kinematics import FOOT_ROWS as _FOOT_ROWS, THIGH_ROWS, chain_kinematics, mat3_into, mat_vec
 from .body.plant import R_WM, _joint_limit_kernel
 from .diagrams import STATE_ESTIMATE_TAU, check_contact_solver, set_walking_initial_plant_state, state_estimate_initial
@@ -569,6 +570,8 @@ class FusedWalkerDiagram:
     controller: FusedController
     loggers: dict
     period: float
+    #: the :class:`walker.body.perturbation.PushPulse` on the trunk (``push=True``), else None
+    push: object = None
 
     def initialize(self, context, *, reflex_filters: str = "as_built", forward_speed: float | None = None):
         """The walking initial state of MODEL_SPEC §2.9, as :meth:`walker.diagrams.WalkerDiagram.initialize`."""
@@ -581,7 +584,7 @@ class FusedWalkerDiagram:
 def build_fused_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_substeps: int | None = None,
                        force_distribution: str = "as_built", params=None, log_period: float | None = None,
                        state_estimate_start: str = "as_built", step_duration: float | None = None,
-                       double_support: float = 0.0) -> FusedWalkerDiagram:
+                       double_support: float = 0.0, push: bool = False) -> FusedWalkerDiagram:
     """The walking model of :func:`walker.diagrams.build_walker` (same arguments, same trajectories)
     with the controller as one :class:`FusedController`.
 
@@ -592,7 +595,8 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", m
 
     The loggers are those of :func:`walker.diagrams.build_walker` (``plant_state``, ``contact``,
     ``fsm_state``, ``target``, ``desired_acceleration``, ``stimulation``, ``muscle_force``,
-    ``body_sensors``). The plant's ``applied_spatial_force`` input is left free.
+    ``body_sensors``). The plant's ``applied_spatial_force`` input is left free, or, with ``push``,
+    fed by a :class:`walker.body.perturbation.PushPulse` at the trunk COM (the diagram's ``push``).
     """
     check_contact_solver(contact_solver)
     x0 = state_estimate_initial(state_estimate_start)
@@ -621,6 +625,10 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", m
     for name in LOGGED:
         o, n = SIGNAL_LAYOUT[name]
         loggers[name] = _LogRows(signal_log, o, n)
+    pulse = None
+    if push:
+        pulse = builder.AddNamedSystem("push", PushPulse(body.trunk.index(), period))
+        builder.Connect(pulse.GetOutputPort("spatial_force"), plant.get_applied_spatial_force_input_port())
     diagram = builder.Build()
     diagram.set_name("walker_fused")
-    return FusedWalkerDiagram(diagram, body, plant, ctrl, loggers, period)
+    return FusedWalkerDiagram(diagram, body, plant, ctrl, loggers, period, pulse)

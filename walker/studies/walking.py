@@ -133,15 +133,16 @@ def load_params_file(path) -> dict:
 
 
 # ------------------------------------------------------------------------ simulation
-def make_simulator(scn: WalkScenario):
+def make_simulator(scn: WalkScenario, push: bool = False):
     """``(WalkerDiagram or FusedWalkerDiagram, Simulator)`` of ``scn``, built (``scn.controller``) and
     initialised (every scenario field that shapes the diagram or its initial state is applied here,
-    for :func:`simulate_walk` and the benchmark alike)."""
+    for :func:`simulate_walk` and the benchmark alike). ``push``: with a trunk push source
+    (:mod:`walker.body.perturbation`, the diagram's ``push``)."""
     build = build_fused_walker if scn.controller == "fused" else build_walker
     wd = build(period=scn.period_s, contact_solver=scn.contact_solver, muscle_substeps=scn.muscle_substeps or None,
                force_distribution=scn.force_distribution, params=params_vector(scn.params), log_period=scn.log_period_s,
                state_estimate_start=scn.state_estimate_start, step_duration=scn.step_duration_s,
-               double_support=scn.double_support_s)
+               double_support=scn.double_support_s, push=push)
     sim = Simulator(wd.diagram)
     wd.initialize(sim.get_mutable_context(), reflex_filters=scn.reflex_filters, forward_speed=scn.initial_speed_m_s)
     sim.Initialize()
