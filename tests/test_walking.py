@@ -207,11 +207,12 @@ def test_walk_cli_writes_summary_and_gait_cycle(tmp_path):
 
 
 def test_a_walk_that_reaches_the_end_of_the_ground_stops_without_a_fall(monkeypatch):
-    """The spec's ground is a 400-m brick: a long walk ends at its edge, which is not a fall
-    (a 200-s walk at 1.22 m/s would otherwise "fall" off it at 162 s). Shrunk to 2 x 4 m here."""
+    """The spec's ground (``ground = brick``) is a 400-m brick: a long walk ends at its edge, which
+    is not a fall (a 200-s walk at 1.22 m/s would otherwise "fall" off it at 162 s). Shrunk to
+    2 x 4 m here. The default half-space has no edge."""
     monkeypatch.setattr(W, "GROUND_HALF_EXTENT_M", 4.0)
     overrides = list(W.load_params_file(W.DEFAULT_PARAM_SET).items())
-    res = W.simulate_walk(load_scenario(W.WalkScenario, None, ["duration_s=5"] + overrides))
+    res = W.simulate_walk(load_scenario(W.WalkScenario, None, ["duration_s=5", "ground=brick"] + overrides))
     assert not res.fell and res.fall_reason is None
     assert res.stop_reason.startswith("reached the edge of the ground")
     assert 1.0 < res.duration_s < 3.0  # 2 m (4 m minus the 2-m margin) at ~1.2 m/s

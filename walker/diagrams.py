@@ -293,7 +293,7 @@ def set_walking_initial_plant_state(body, plant_context, forward_speed: float | 
 def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_substeps: int | None = None,
                  force_distribution: str = "as_built", params=None, log_period: float | None = None,
                  state_estimate_start: str = "as_built", step_duration: float | None = None,
-                 double_support: float = 0.0, push: bool = False) -> WalkerDiagram:
+                 double_support: float = 0.0, push: bool = False, ground: str = "half_space") -> WalkerDiagram:
     """The walking model (MODEL_SPEC §1.2): free body on the ground, spinal and supraspinal layers.
 
     Signal flow in addition to :func:`build_fixed_trunk`::
@@ -319,7 +319,8 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_
     x0 = state_estimate_initial(state_estimate_start)
 
     builder = DiagramBuilder()
-    body = body_mod.add_body(builder, time_step=period, fixed_trunk=False, ground=True, contact_approximation=contact_solver)
+    body = body_mod.add_body(builder, time_step=period, fixed_trunk=False, ground=True, contact_approximation=contact_solver,
+                             ground_shape=ground)
     core = _add_core(builder, body, period, muscle_substeps=muscle_substeps, force_distribution=force_distribution,
                      state_estimate_tau=STATE_ESTIMATE_TAU, state_estimate_x0=x0)
     vest = add_vestibular(builder, body, period)

@@ -584,7 +584,7 @@ class FusedWalkerDiagram:
 def build_fused_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_substeps: int | None = None,
                        force_distribution: str = "as_built", params=None, log_period: float | None = None,
                        state_estimate_start: str = "as_built", step_duration: float | None = None,
-                       double_support: float = 0.0, push: bool = False) -> FusedWalkerDiagram:
+                       double_support: float = 0.0, push: bool = False, ground: str = "half_space") -> FusedWalkerDiagram:
     """The walking model of :func:`walker.diagrams.build_walker` (same arguments, same trajectories)
     with the controller as one :class:`FusedController`.
 
@@ -601,7 +601,8 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", m
     check_contact_solver(contact_solver)
     x0 = state_estimate_initial(state_estimate_start)
     builder = DiagramBuilder()
-    body = body_mod.add_body(builder, time_step=period, fixed_trunk=False, ground=True, contact_approximation=contact_solver)
+    body = body_mod.add_body(builder, time_step=period, fixed_trunk=False, ground=True, contact_approximation=contact_solver,
+                             ground_shape=ground)
     plant = body.plant
     ctrl = builder.AddNamedSystem("controller", FusedController(
         body, period, muscle_substeps=muscle_substeps, force_distribution=force_distribution, params=params,

@@ -29,6 +29,7 @@ from numba import njit
 from pydrake.geometry import (
     Box,
     GeometryId,
+    HalfSpace,
     ProximityProperties,
     AddContactMaterial,
     SceneGraph,
@@ -373,6 +374,7 @@ def add_body(
     ground: bool | None = None,
     contact_approximation: str = "tamsi",
     stiction_tolerance: float | None = None,
+    ground_shape: str = "half_space",
 ) -> Body:
     """Add the walker plant and scene graph to ``builder`` (MODEL_SPEC §2).
 
@@ -383,7 +385,10 @@ def add_body(
             otherwise a free trunk whose default pose is upright there.
         trunk_position_model: trunk-COM position [m] in the model world (y up). The default
             1.5 m keeps straight hanging legs (sole at 0.15 m) clear of the ground.
-        ground: add the ground brick (surface at model y = 0); default: not fixed_trunk.
+        ground: add the ground (surface at model y = 0); default: not fixed_trunk.
+        ground_shape: ``"half_space"`` (default): a ground without an edge; ``"brick"``: the
+            spec's 400 × 0.1 × 400 m brick (§2.1), whose edge ends a walk after ~160 s. Both give
+            the same point contact (the spheres only touch the top face).
         contact_approximation: Drake discrete contact approximation ("tamsi", "sap",
             "similar", "lagged"). SAP uses the relaxation time (exact spec damping), TAMSI
             and similar/lagged the Hunt–Crossley dissipation (see :mod:`walker.body.sdf_gen`).
@@ -418,12 +423,15 @@ def add_body(
     ground_id = None
     if ground:
         world = plant.world_body()
-        # The spec's ground brick (400 × 0.1 × 400 m, surface at model y = 0, §2.1). A
-        # HalfSpace costs the same but makes SceneGraph warn about deformable contact.
-        ground_id = plant.RegisterCollisionGeometry(
-            world, RigidTransform([0, 0, -GROUND_BRICK[2] / 2]), Box(*GROUND_BRICK), "ground",
-            ground_proximity_properties(),
-        )
+        # The spec's ground brick (400 × 0.1 × 400 m, surface at model y = 0, §2.1), or a half-space
+        # with the same top surface and contact properties: no edge, so walks of any length.
+        if ground_shape == "brick":
+            shape, X_WG = Box(*GROUND_BRICK), RigidTransform([0, 0, -GROUND_BRICK[2] / 2])
+        elif ground_shape == "half_space":
+            shape, X_WG = HalfSpace(), RigidTransform()
+        else:
+            raise ValueError(f"ground_shape must be 'half_space' or 'brick', got {ground_shape!r}")
+        ground_id = plant.RegisterCollisionGeometry(world, X_WG, shape, "ground", ground_proximity_properties())
         plant.RegisterVisualGeometry(
             world, RigidTransform([0, 0, -0.05]), Box(20.0, 20.0, 0.1), "ground_visual",
             np.array([0.75, 0.75, 0.7, 1.0]),

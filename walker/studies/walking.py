@@ -67,6 +67,8 @@ class WalkScenario:
                             doc="fused = the whole controller as one compiled Drake system (walker.fused: the same "
                                 "kernels and trajectories as the block diagram, ~3x faster); block_diagram = one Drake "
                                 "block per Simulink subsystem (walker.diagrams.build_walker, the reference form)")
+    ground: str = field("half_space", choices=("half_space", "brick"),
+                        doc="half_space: no edge; brick: the spec's 400 x 400 m brick (MODEL_SPEC §2.1), a walk ends at its edge")
     force_distribution: str = field("as_built", choices=("as_built", "paper", "nnls"))
     muscle_substeps: int = field(0, range=(0, 100), doc="0 = MuscleBank default")
     state_estimate_start: str = field("as_built", choices=("as_built", "settled"))
@@ -142,7 +144,7 @@ def make_simulator(scn: WalkScenario, push: bool = False):
     wd = build(period=scn.period_s, contact_solver=scn.contact_solver, muscle_substeps=scn.muscle_substeps or None,
                force_distribution=scn.force_distribution, params=params_vector(scn.params), log_period=scn.log_period_s,
                state_estimate_start=scn.state_estimate_start, step_duration=scn.step_duration_s,
-               double_support=scn.double_support_s, push=push)
+               double_support=scn.double_support_s, push=push, ground=scn.ground)
     sim = Simulator(wd.diagram)
     wd.initialize(sim.get_mutable_context(), reflex_filters=scn.reflex_filters, forward_speed=scn.initial_speed_m_s)
     sim.Initialize()
@@ -172,8 +174,9 @@ class WalkResult:
     fall_time_s: float | None = None
     #: why it fell (the stop condition, or Drake's divergence message)
     fall_reason: str | None = None
-    #: why the walk ended early without a fall (the trunk came within EDGE_MARGIN_M of the edge of
-    #: the spec's ground, ~160 s at 1.25 m/s), or None
+    #: why the walk ended early without a fall (with ``ground = brick`` the trunk came within
+    #: EDGE_MARGIN_M of the edge of the spec's ground, ~160 s at 1.25 m/s; the default half-space
+    #: has no edge), or None
     stop_reason: str | None = None
     #: simulated time [s]
     duration_s: float | None = None
@@ -242,7 +245,7 @@ def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> Walk
         if reason is None:
             last["p"] = p_now
             edge = max(abs(p_now[0]), abs(p_now[2]))
-            if edge > GROUND_HALF_EXTENT_M - EDGE_MARGIN_M:
+            if scn.ground == "brick" and edge > GROUND_HALF_EXTENT_M - EDGE_MARGIN_M:
                 last["edge"] = (f"reached the edge of the ground at t = {root_context.get_time():.2f} s: trunk {edge:.1f} m "
                                 f"from the origin, the {2 * GROUND_HALF_EXTENT_M:g} m ground brick of MODEL_SPEC §2.1 ends at "
                                 f"{GROUND_HALF_EXTENT_M:g} m")
