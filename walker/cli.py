@@ -7,6 +7,7 @@
     walker replay-shot RUN_DIR [--at start end 7.5 ...] [--out DIR] [--size 1280x720]
     walker tune [--objective NAME] [--params NAME ...] [--workers W | --scheduler ADDRESS] [--out DIR] [--resume] ...
     walker push [--direction D ...] [--onsets N] [--params NAME] [--workers W] [--out DIR] [--set key=value ...]
+    walker robustness [--params NAME] [--workers W] [--quick] [--resume] [--out DIR] [--set key=value ...]
 
 Each command imports its study when it runs (the lazy imports below): a command loads and
 compiles only what it needs, and ``walker --help`` answers quickly.
@@ -105,6 +106,12 @@ def _push(args) -> int:
     return run_cli(args)
 
 
+def _robustness(args) -> int:
+    from .studies.robustness import run_cli
+
+    return run_cli(args)
+
+
 def _diagram(args) -> int:
     from .diagrams import write_diagrams
 
@@ -164,6 +171,20 @@ def main(argv=None) -> int:
                    help="override a scenario field, e.g. --set survive_s=6 --set walk.contact_solver=sap")
     p.add_argument("--out", help="output folder (default runs/push)")
     p.set_defaults(func=_push)
+    r = sub.add_parser(
+        "robustness", help="the gait's basin: long walk, perturbed starts, solvers, period, substeps, parameters, pushes",
+        description="Runs every robustness check (walker/studies/robustness.py) and writes summary.json with "
+                    "checks and all_passed; each finished check is appended to checks.jsonl, --resume skips them.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    r.add_argument("--params", default="drake", help="controller parameter set or YAML file, as for walker walk")
+    r.add_argument("--workers", type=int, default=2, help="worker processes (1 = in this process)")
+    r.add_argument("--quick", action="store_true", help="smoke run: 2-s walks, 2 perturbations, a 2-force push at 1 onset")
+    r.add_argument("--resume", action="store_true", help="continue the run in --out, skipping finished checks")
+    r.add_argument("--scenario", help="YAML scenario file (see scenario.yaml in the output folder)")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a field, e.g. --set walk.contact_solver=sap --set push.onsets=2")
+    r.add_argument("--out", help="output folder (default runs/robustness)")
+    r.set_defaults(func=_robustness)
     args = ap.parse_args(argv)
     return args.func(args)
 
