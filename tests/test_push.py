@@ -201,3 +201,12 @@ def test_direction_convention():
 def test_scenario_errors_name_the_field(override, message):
     with pytest.raises(ScenarioError, match=message):
         load_scenario(PushScenario, None, [override])
+
+
+def test_cli_rejects_a_bad_scenario_naming_the_field(capsys):
+    from walker.cli import main
+
+    assert main(["push", "--onsets", "0"]) == 2
+    assert "onsets = 0 is out of range: allowed [1, 40]" in capsys.readouterr().err
+    assert main(["robustness", "--set", "perturbations=-1"]) == 2
+    assert "perturbations = -1 is out of range" in capsys.readouterr().err

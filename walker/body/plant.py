@@ -22,6 +22,7 @@ Blocks and helpers
 """
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -349,6 +350,17 @@ def _make_body(plant, scene_graph, model_instance, fixed_trunk) -> Body:
         shank_frames={leg: plant.GetFrameByName(f"{leg}_shank", model_instance) for leg in LEGS},
         foot_frames={leg: plant.GetFrameByName(f"{leg}_foot", model_instance) for leg in LEGS},
     )
+
+
+class _RigidHalfSpaceNote(logging.Filter):
+    """Drops SceneGraph's note that a rigid half-space takes no part in *deformable* contact (Drake
+    ≥ 1.58 logs it for every ground half-space); the walker has no deformable bodies."""
+
+    def filter(self, record) -> bool:
+        return "half spaces are not currently supported for deformable contact" not in record.getMessage()
+
+
+logging.getLogger("drake").addFilter(_RigidHalfSpaceNote())
 
 
 def ground_proximity_properties() -> ProximityProperties:

@@ -581,8 +581,9 @@ def plot_push(path, protocol: dict, paper_N: float, pulse_s: float = 0.2):
         a.axvspan(0.0, pulse_s, color="0.85", label="pulse")
         a.set_xlabel("time since onset [s]")
         a.set_ylabel(what)
-    ax[0].legend(fontsize=8)
-    ax[1].legend(fontsize=8)
+    if protocol.get("trace_survived") or protocol.get("trace_failed"):
+        ax[0].legend(fontsize=8)
+        ax[1].legend(fontsize=8)
     return _save(fig, path, dpi=80, title=f"{d} push at onset {protocol['onset']} ({protocol['onset_leg']} heel strike, "
                                             f"t = {protocol['onset_time_s']:.2f} s): largest survived "
                                             f"{protocol['max_force_survived_N']:g} N (paper {paper_N:g} N)")
