@@ -21,8 +21,8 @@ Definitions
   **lateral** = toward the side of the stance leg at onset (the leg whose heel strike starts the
   pulse; at a left heel strike, to the walker's left), **medial** = toward the other side.
 * **Survived**: no stop condition of MODEL_SPEC §2.8 (trunk COM below 1 m, a foot above 0.7 m,
-  a knee outside [5°, 195°]) and no simulation error from the onset until ``survive_s`` after
-  the pulse ends.
+  a knee outside [5°, 195°]), checked after every plant step, and no simulation error from the
+  onset until ``survive_s`` after the pulse ends.
 * **Steps to recover**: per step (heel strike k) the step length and width (ankle of the striking
   leg relative to the other, along / across the heading) and the speed (trunk COM over the stride
   ending at k); the band is the mean of the ``reference_steps`` steps before the onset ±
@@ -50,12 +50,14 @@ from pathlib import Path
 
 import numpy as np
 
+from ..body.kinematics import FOOT_ROWS, chain_kinematics
 from ..body.perturbation import DIRECTIONS, push_direction
+from ..body.plant import FOOT_COM, failure_reason, world_to_model
 from ..model.params import LEGS
 from ..model.scenario import ScenarioError, dump_scenario, field, load_scenario
 from ..sensors.contact import ContactSensor
 from .gait_analysis import MIN_SWING_S, heel_strike_indices, markers_at
-from .reporting import SIMULATION_ERRORS, advance_in_chunks, jsonable
+from .reporting import advance_monitored, is_divergence, jsonable
 from .walking import WalkScenario, load_params_file, make_simulator
 
 #: the paper's thresholds [N] (largest force survived, 0.2-s pulses at the trunk)
@@ -234,6 +236,7 @@ class PushTrials:
         self._first_strike = 0
         self.walk_up_wall_s = 0.0
         self.walk_up_error = None
+        self._chain, self._q_index = self.wd.body.chain_constants(), np.asarray(self.wd.body.q_joint_index)
 
     # -- walk-up
     def _flags(self):
@@ -275,7 +278,9 @@ class PushTrials:
                 t = self.ctx.get_time() + self.period
                 try:
                     self.sim.AdvanceTo(t)
-                except SIMULATION_ERRORS as e:
+                except RuntimeError as e:
+                    if not is_divergence(e):
+                        raise
                     raise RuntimeError(f"the walk-up diverged at t = {t:.3f} s before onset {n_next + 1}: {e}") from e
                 f = self._flags()
                 strike = None
@@ -322,6 +327,16 @@ class PushTrials:
         for lg in self.wd.loggers.values():  # the fused diagram's loggers are row views of one sink
             getattr(lg, "sink", lg).FindMutableLog(self.ctx).Clear()
 
+    def _stop_check(self, root_context):
+        """The stop conditions of MODEL_SPEC §2.8 after every step (as :func:`walker.studies.walking.simulate_walk`)."""
+        x = self.wd.plant.GetPositionsAndVelocities(self.wd.plant.GetMyContextFromRoot(root_context))
+        R, p, _, _ = chain_kinematics(x, *self._chain)
+        p_T = world_to_model(p[0])
+        if not np.all(np.isfinite(p_T)):
+            return f"simulation diverged at t = {root_context.get_time():.3f} s: non-finite trunk position"
+        left, right = FOOT_ROWS
+        return failure_reason(p_T, world_to_model(p[left]), world_to_model(p[right] + R[right] @ FOOT_COM), x[self._q_index])
+
     def _check_up(self):
         reason = self.wd.body.failure_reason(self.pc)
         if reason is not None:
@@ -339,7 +354,7 @@ class PushTrials:
         self.sim.Initialize()
         self._clear_logs()
         t_end = on.time_s + scn.pulse_s + scn.survive_s
-        reason = advance_in_chunks(self.sim, t_end, 0.05, lambda t: self.wd.body.failure_reason(self.pc))
+        reason = advance_monitored(self.sim, t_end, self._stop_check)
         t_stop = float(self.ctx.get_time())
         lg = self.wd.loggers
         t = lg["plant_state"].FindLog(self.ctx).sample_times().copy()

@@ -144,19 +144,19 @@ def run_walk_check(name: str, walk: WalkScenario, extra: dict) -> dict:
         r = simulate_walk(walk)
     except Exception as e:  # noqa: BLE001 - a check that cannot run is a failed check with its reason
         return {"name": name, "passed": False, "error": f"{type(e).__name__}: {e}", "wall_s": _time.perf_counter() - wall0, **extra}
-    t, x = r["t"], r["plant_state"]
-    iq = r["body"].trunk.floating_positions_start()
+    t, x = r.t, r.plant_state
+    iq = r.trunk_positions_start
     speed = None
-    if len(t) > 2 and r["duration_s"] > 10.0:  # over the last 10 s of the run (Drake world x, y)
+    if len(t) > 2 and r.duration_s > 10.0:  # over the last 10 s of the run (Drake world x, y)
         i0 = int(np.searchsorted(t, t[-1] - 10.0))
         d = x[-1, iq + 4: iq + 6] - x[i0, iq + 4: iq + 6]
         speed = float(np.hypot(*d) / (t[-1] - t[i0]))
-    walked = not r["fell"] and r["duration_s"] >= walk.duration_s - 1e-6
-    return {"name": name, "passed": bool(walked), "duration_s": walk.duration_s, "walked_s": r["duration_s"],
-            "fell": r["fell"], "fall_time_s": r["fall_time_s"], "fall_reason": r["fall_reason"], "stop_reason": r["stop_reason"],
-            "distance_m": r["distance_m"], "mean_speed_m_s": r["distance_m"] / max(r["duration_s"], 1e-9),
+    walked = not r.fell and r.duration_s >= walk.duration_s - 1e-6
+    return {"name": name, "passed": bool(walked), "duration_s": walk.duration_s, "walked_s": r.duration_s,
+            "fell": r.fell, "fall_time_s": r.fall_time_s, "fall_reason": r.fall_reason, "stop_reason": r.stop_reason,
+            "distance_m": r.distance_m, "mean_speed_m_s": r.distance_m / max(r.duration_s, 1e-9),
             "speed_last_10s_m_s": speed, "wall_s": _time.perf_counter() - wall0,
-            "realtime_factor": r["duration_s"] / max(r["wall_s"], 1e-9), **extra}
+            "realtime_factor": r.duration_s / max(r.wall_s, 1e-9), **extra}
 
 
 def run_push_job(scn_yaml: str, k: int, direction: str) -> dict:
