@@ -11,12 +11,13 @@ from walker.model.scenario import ScenarioError, load_scenario
 G = 9.81
 
 
-def _walker(**kw):
+def _walker(controller="block_diagram", **kw):
     from pydrake.systems.analysis import Simulator
 
     from walker.diagrams import build_walker
+    from walker.fused import build_fused_walker
 
-    wd = build_walker(push=True, **kw)
+    wd = (build_walker if controller == "block_diagram" else build_fused_walker)(push=True, **kw)
     sim = Simulator(wd.diagram)
     wd.initialize(sim.get_mutable_context())
     sim.Initialize()
@@ -75,7 +76,8 @@ def test_pulse_force_acts_at_trunk_com_for_the_pulse_steps_only():
     np.testing.assert_allclose(inertia.get_com(), np.zeros(3), atol=1e-12)
 
 
-def test_trial_from_restored_context_equals_trial_from_scratch():
+@pytest.mark.parametrize("controller", ["fused", "block_diagram"])
+def test_trial_from_restored_context_equals_trial_from_scratch(controller):
     """The study re-uses one walked-up context for every push: that must give what a fresh walk
     with the same pulse gives, and a trial in between must leave nothing behind."""
     T0, T1 = 0.3, 0.6
@@ -83,7 +85,7 @@ def test_trial_from_restored_context_equals_trial_from_scratch():
     def state(wd, sim):
         return wd.plant.GetPositionsAndVelocities(wd.plant.GetMyContextFromRoot(sim.get_context())).copy()
 
-    wd, sim = _walker()
+    wd, sim = _walker(controller)
     ctx = sim.get_mutable_context()
     sim.AdvanceTo(T0)
     saved = ctx.Clone()
@@ -94,7 +96,7 @@ def test_trial_from_restored_context_equals_trial_from_scratch():
         sim.Initialize()
         sim.AdvanceTo(T1)
         runs.append(state(wd, sim))
-    wd2, sim2 = _walker()
+    wd2, sim2 = _walker(controller)
     wd2.push.set_pulse(wd2.push.GetMyMutableContextFromRoot(sim2.get_mutable_context()), T0, 0.2, [0.0, 300.0, 0.0])
     sim2.AdvanceTo(T1)
     scratch = state(wd2, sim2)
