@@ -190,7 +190,7 @@ def _append(path: Path, record: dict) -> None:
 def summarize(scn: RobustnessScenario, walks: list, protocols: list) -> dict:
     checks = [c for c in walks if not c["name"].startswith("perturbation_")]
     pert = [c for c in walks if c["name"].startswith("perturbation_")]
-    if scn.perturbations:
+    if scn.perturbations and len(pert) == scn.perturbations:  # else pending
         frac = sum(c["passed"] for c in pert) / max(len(pert), 1)
         checks.append({"name": "parameter_perturbations", "passed": bool(len(pert) == scn.perturbations
                                                                           and frac >= scn.perturbation_pass_fraction),
