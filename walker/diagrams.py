@@ -37,13 +37,15 @@ from .spinal.leg_selector import LegSelector
 from .spinal.stance_reflexes import add_stance_reflexes
 from .spinal.stretch_reflex import StretchReflex
 from .supraspinal.balance import BalanceControl
-from .supraspinal.internal_model import ForceDistribution, InverseDynamics, InverseMuscleModel
+from .supraspinal.internal_model import ForceDistribution, InverseDynamics, InverseMuscleModel, distribute_forces
 from .supraspinal.planner import MinimumJerkPlanner
 from .supraspinal.schedule import MovementSchedule
 from .supraspinal.state_machine import STEP_DURATION, GaitStateMachine
 
 #: LPF time constant of the internal model's state estimate [s] (§1.3 q_delayed, §8 item 1)
 STATE_ESTIMATE_TAU = float(raw()["control"]["first_order_filters"]["q_delayed"]["tau"])
+#: time constant of the torque-lead derivative filter [s] (an option, not in the original)
+TORQUE_LEAD_FILTER_TAU = 0.0025
 
 
 @dataclass
@@ -61,15 +63,21 @@ class FixedTrunkDiagram:
     loggers: dict
     period: float
     trunk_height: float
+    torque_lead: object = None
+    inverse_dynamics: object = None
+    distribution: object = None
 
-    def initialize(self, context, q0, qd0=None):
+    def initialize(self, context, q0, qd0=None, *, udot_start: str = "zero", muscle_start: str = "slack"):
         """Set the state at t = 0 (MODEL_SPEC §2.9 conventions).
 
         Joints at ``q0`` (8), velocities ``qd0`` (default 0); muscles with A = 0.01 and a
         just-slack tendon (l_ce = l_mtu − l_slack, so F = 0 and v_ce = −v_max); state
         estimate LPFs at their inputs; stretch-reflex LPFs at their inputs (û = u(0),
-        l̂ = l_ce(0), v̂ = −v_max) and the u̇ filter at zero state (its start-up spike is
-        part of the reference behaviour).
+        l̂ = l_ce(0), v̂ = −v_max) and the u̇ filter (:func:`reflex_udot_state0`) at zero state
+        (``udot_start="zero"``: its start-up spike u(0)/τ is the walking model's as-built
+        behaviour, §2.9) or at u(0) (``"u0"``: no spike, as the authors' fixed-trunk runs show).
+        ``muscle_start="equilibrium"`` starts the muscles holding the posture at rest instead of
+        slack (:func:`walker.muscles.equilibrium.equilibrium_muscle_state`; not in the original).
         """
         q0 = np.asarray(q0, float)
         qd0 = np.zeros(N_JOINTS) if qd0 is None else np.asarray(qd0, float)
@@ -77,12 +85,41 @@ class FixedTrunkDiagram:
         self.body.set_joint_state(pc, q0, qd0)
         mc = self.muscles.GetMyMutableContextFromRoot(context)
         self.muscles.set_initial_state(mc, mtu_lengths(q0))
+        if muscle_start == "equilibrium":
+            from .muscles.equilibrium import equilibrium_muscle_state
+            from .muscles.mtu import moment_arm_matrix
+
+            tau_hold = self.inverse_dynamics.torque(q0, np.zeros(N_JOINTS), np.array([0.0, self.trunk_height, 0.0] + [0.0] * 9),
+                                                    np.zeros(N_JOINTS))
+            R0 = moment_arm_matrix(q0)
+            F_hold = (self.distribution.forces(tau_hold, R0) if isinstance(self.distribution, ForceDistribution)
+                      else distribute_forces(tau_hold, R0, 15))  # the weighted one: plain pseudo-inverse
+            A0, l_ce0 = equilibrium_muscle_state(F_hold, mtu_lengths(q0))
+            mc.SetDiscreteState(np.concatenate([A0, l_ce0]))
+        elif muscle_start != "slack":
+            raise ValueError(f"muscle_start must be 'slack' or 'equilibrium', got {muscle_start!r}")
         sc = self.state_estimate.GetMyMutableContextFromRoot(context)
         sc.SetDiscreteState(np.concatenate([q0, qd0]))
         l_ce0 = self.muscles.GetOutputPort("fiber_length").Eval(mc)
         v_ce0 = self.muscles.GetOutputPort("fiber_velocity").Eval(mc)
         u0 = self.inverse_muscle.GetOutputPort("descending_command").Eval(self.inverse_muscle.GetMyContextFromRoot(context))
-        self.reflex.set_initial_state(self.reflex.GetMyMutableContextFromRoot(context), u0, l_ce0, v_ce0)
+        self.reflex.set_initial_state(self.reflex.GetMyMutableContextFromRoot(context), u0, l_ce0, v_ce0,
+                                      reflex_udot_state0(udot_start, u0))
+        if self.torque_lead is not None:  # the lead's derivative filter starts settled at τ̃(0)
+            tau0 = self.inverse_dynamics.GetOutputPort("joint_torque").Eval(self.inverse_dynamics.GetMyContextFromRoot(context))
+            self.torque_lead.GetMyMutableContextFromRoot(context).SetDiscreteState(tau0)
+
+
+#: start of the stretch reflex's u̇ filter: ``zero`` (as built, start-up spike) or ``u0`` (settled)
+UDOT_STARTS = ("zero", "u0")
+
+
+def reflex_udot_state0(udot_start: str, u0):
+    """Initial state of the stretch reflex's u̇ filter ``DER_0.0025(u)`` (output (u − x)/τ):
+    0 for ``"zero"`` (as built: the first output is the spike u(0)/τ), u(0) for ``"u0"``."""
+    if udot_start not in UDOT_STARTS:
+        raise ValueError(f"udot_start must be one of {', '.join(UDOT_STARTS)}; got {udot_start!r}")
+    return 0.0 if udot_start == "zero" else np.asarray(u0, float)
 
 
 @dataclass
@@ -103,9 +140,13 @@ class _Core:
     dist: object
     inv_mus: object
     reflex: object
+    #: the torque-lead derivative filter (None without a lead); its state starts at τ̃(0)
+    torque_lead: object = None
 
 
-def _add_core(builder, body, period, *, muscle_substeps, force_distribution, state_estimate_tau, state_estimate_x0=None) -> _Core:
+def _add_core(builder, body, period, *, muscle_substeps, force_distribution, state_estimate_tau, state_estimate_x0=None,
+              distribution_iterations=None, distribution_exclude=(), limit_aware: bool = False,
+              torque_lead=0.0) -> _Core:
     """Musculoskeletal layer and swing-leg controller, wired around ``body.plant``.
 
     Leaves unconnected: ``muscles.stimulation`` (the spinal output), the planner's
@@ -157,8 +198,48 @@ def _add_core(builder, body, period, *, muscle_substeps, force_distribution, sta
     )
     builder.Connect(estimate.get_output_port(), inv_dyn.GetInputPort("joint_state"))
     builder.Connect(planner.GetOutputPort("desired_acceleration"), inv_dyn.GetInputPort("desired_acceleration"))
-    dist = builder.AddNamedSystem("force_distribution", ForceDistribution(force_distribution))
-    builder.Connect(inv_dyn.GetOutputPort("joint_torque"), dist.GetInputPort("joint_torque"))
+    if force_distribution == "min_stimulation":  # capacity-weighted (walker.supraspinal.weighted_distribution)
+        from .supraspinal.internal_model import AUTHORS_FIXED_ITERATIONS
+        from .supraspinal.weighted_distribution import MinimumStimulationDistribution
+
+        if distribution_exclude:
+            raise ValueError("force_distribution = min_stimulation weights the muscles itself: no distribution_exclude")
+        dist = builder.AddNamedSystem("force_distribution",
+                                      MinimumStimulationDistribution(distribution_iterations or AUTHORS_FIXED_ITERATIONS))
+        builder.Connect(sig["force_length"], dist.GetInputPort("force_length"))
+        builder.Connect(sig["force_velocity"], dist.GetInputPort("force_velocity"))
+    else:
+        dist = builder.AddNamedSystem("force_distribution", ForceDistribution(force_distribution, distribution_iterations,
+                                                                                distribution_exclude))
+    demand = inv_dyn.GetOutputPort("joint_torque")
+    lead = None
+    lead_gain = np.broadcast_to(np.asarray(torque_lead, float), (N_JOINTS,))
+    if np.any(lead_gain > 0):
+        # phase lead on the torque demand, τ̃ + T_lead · DER_τf(τ̃) (τf = 2.5 ms): the inverse muscle
+        # model treats activation as instantaneous, the muscles lag their stimulation by τ_A = 10 ms
+        from .sensors.filters import filtered_derivative
+
+        lead = builder.AddNamedSystem("torque_lead_derivative", filtered_derivative(TORQUE_LEAD_FILTER_TAU, N_JOINTS, period))
+        builder.Connect(demand, lead.get_input_port())
+        gain = builder.AddNamedSystem("torque_lead_gain", MatrixGain(np.diag(lead_gain)))
+        builder.Connect(lead.get_output_port(), gain.get_input_port())
+        led = builder.AddNamedSystem("torque_demand_with_lead", Adder(2, N_JOINTS))
+        builder.Connect(demand, led.get_input_port(0))
+        builder.Connect(gain.get_output_port(), led.get_input_port(1))
+        demand = led.get_output_port()
+    if limit_aware:
+        # the internal model also predicts the soft-limit torques (§2.5) at its estimate, so the muscles
+        # are asked only for the rest: τ̃_muscle = τ̃ − τ_limit(q̂, q̂̇) (the as-built model ignores them)
+        est_limits = builder.AddNamedSystem("estimated_joint_limits", body_mod.JointLimits())
+        builder.Connect(estimate.get_output_port(), est_limits.GetInputPort("joint_state"))
+        minus = builder.AddNamedSystem("minus_estimated_limits", MatrixGain(-np.eye(N_JOINTS)))
+        builder.Connect(est_limits.GetOutputPort("joint_torque"), minus.get_input_port())
+        muscle_share = builder.AddNamedSystem("muscle_torque_demand", Adder(2, N_JOINTS))
+        builder.Connect(demand, muscle_share.get_input_port(0))
+        builder.Connect(minus.get_output_port(), muscle_share.get_input_port(1))
+        builder.Connect(muscle_share.get_output_port(), dist.GetInputPort("joint_torque"))
+    else:
+        builder.Connect(demand, dist.GetInputPort("joint_torque"))
     builder.Connect(sig["moment_arms"], dist.GetInputPort("moment_arms"))
     inv_mus = builder.AddNamedSystem("inverse_muscle_model", InverseMuscleModel())
     builder.Connect(dist.GetOutputPort("muscle_force"), inv_mus.GetInputPort("muscle_force"))
@@ -169,7 +250,7 @@ def _add_core(builder, body, period, *, muscle_substeps, force_distribution, sta
     builder.Connect(inv_mus.GetOutputPort("descending_command"), reflex.GetInputPort("descending_command"))
     builder.Connect(sig["fiber_length"], reflex.GetInputPort("fiber_length"))
     builder.Connect(sig["fiber_velocity"], reflex.GetInputPort("fiber_velocity"))
-    return _Core(joints, qdd, geometry, muscles, sig, torques, planner, estimate, inv_dyn, dist, inv_mus, reflex)
+    return _Core(joints, qdd, geometry, muscles, sig, torques, planner, estimate, inv_dyn, dist, inv_mus, reflex, lead)
 
 
 def _log(builder, ports: dict, period: float) -> dict:
@@ -183,18 +264,26 @@ def _log(builder, ports: dict, period: float) -> dict:
 
 def build_fixed_trunk(schedule, *, period: float = 1e-3, trunk_height: float = 1.5, muscle_substeps: int | None = None,
                       force_distribution: str = "as_built", log_period: float | None = None,
-                      state_estimate_tau: float = STATE_ESTIMATE_TAU) -> FixedTrunkDiagram:
+                      state_estimate_tau: float = STATE_ESTIMATE_TAU, distribution_iterations: int | None = None,
+                      distribution_exclude=(), limit_aware: bool = False, torque_lead=0.0) -> FixedTrunkDiagram:
     """Fixed-trunk diagram driven by ``schedule``, a system with outputs ``target`` (24),
     ``phase`` (2) and ``swing_mask`` (8) (see :class:`walker.supraspinal.schedule.MovementSchedule`).
 
     ``period`` is the plant step and the period of every discrete block [s];
     ``state_estimate_tau`` the time constant of the internal model's state estimate
-    (as built 0.01 s; 0 = undelayed by one period only).
+    (as built 0.01 s; 0 = undelayed by one period only). ``distribution_iterations``
+    overrides the pseudo-inverse applications of ``force_distribution`` and
+    ``distribution_exclude`` leaves muscles out of it (:class:`ForceDistribution`).
+    ``limit_aware``: the internal model subtracts the soft-limit torques it predicts at its state
+    estimate from the torques it asks of the muscles (not in the original). ``torque_lead`` [s]:
+    a phase lead ``τ̃ + T·DER(τ̃)`` on the inverse-dynamics torques (0 = none, as built; a scalar
+    or one T per joint).
     """
     builder = DiagramBuilder()
     body = body_mod.add_body(builder, time_step=period, fixed_trunk=True, trunk_position_model=(0.0, trunk_height, 0.0), ground=False)
     core = _add_core(builder, body, period, muscle_substeps=muscle_substeps, force_distribution=force_distribution,
-                     state_estimate_tau=state_estimate_tau)
+                     state_estimate_tau=state_estimate_tau, distribution_iterations=distribution_iterations,
+                     distribution_exclude=distribution_exclude, limit_aware=limit_aware, torque_lead=torque_lead)
     sched = builder.AddNamedSystem("schedule", schedule)
     for name in ("target", "phase", "swing_mask"):
         builder.Connect(sched.GetOutputPort(name), core.planner.GetInputPort(name))
@@ -217,7 +306,7 @@ def build_fixed_trunk(schedule, *, period: float = 1e-3, trunk_height: float = 1
     diagram = builder.Build()
     diagram.set_name("fixed_trunk_walker")
     return FixedTrunkDiagram(diagram, body, body.plant, core.muscles, core.reflex, core.planner, core.inv_mus, core.estimate,
-                             loggers, period, trunk_height)
+                             loggers, period, trunk_height, core.torque_lead, core.inv_dyn, core.dist)
 
 
 @dataclass
@@ -235,7 +324,8 @@ class WalkerDiagram:
     #: the :class:`walker.body.perturbation.PushPulse` on the trunk (``build_walker(push=True)``), else None
     push: object = None
 
-    def initialize(self, context, *, reflex_filters: str = "as_built", forward_speed: float | None = None):
+    def initialize(self, context, *, reflex_filters: str = "as_built", forward_speed: float | None = None,
+                   udot_start: str = "zero"):
         """The walking initial state of MODEL_SPEC §2.9: mid-stride at 1.3 m/s, left foot down.
 
         ``forward_speed`` [m/s] replaces the forward component of the initial trunk velocity
@@ -243,6 +333,8 @@ class WalkerDiagram:
 
         ``reflex_filters``: ``"as_built"`` starts the stretch-reflex LPF(u) at the recorded
         ``init_des_left/right`` (an older formula, §2.9), ``"settled"`` at u(0).
+        ``udot_start``: the u̇ filter at zero state (``"zero"``, as built: start-up spike) or at
+        the LPF(u) start value (``"u0"``), :func:`reflex_udot_state0`.
         """
         q0 = set_walking_initial_plant_state(self.body, self.plant.GetMyMutableContextFromRoot(context), forward_speed)
         mc = self.core.muscles.GetMyMutableContextFromRoot(context)
@@ -255,7 +347,8 @@ class WalkerDiagram:
             u0 = self.core.inv_mus.GetOutputPort("descending_command").Eval(self.core.inv_mus.GetMyContextFromRoot(context))
         else:
             raise ValueError(f"reflex_filters must be 'as_built' or 'settled', got {reflex_filters!r}")
-        self.core.reflex.set_initial_state(self.core.reflex.GetMyMutableContextFromRoot(context), u0, l_ce0, v_ce0)
+        self.core.reflex.set_initial_state(self.core.reflex.GetMyMutableContextFromRoot(context), u0, l_ce0, v_ce0,
+                                           reflex_udot_state0(udot_start, u0))
 
 
 def check_contact_solver(contact_solver: str) -> None:
@@ -293,7 +386,8 @@ def set_walking_initial_plant_state(body, plant_context, forward_speed: float | 
 def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_substeps: int | None = None,
                  force_distribution: str = "as_built", params=None, log_period: float | None = None,
                  state_estimate_start: str = "as_built", step_duration: float | None = None,
-                 double_support: float = 0.0, push: bool = False, ground: str = "half_space") -> WalkerDiagram:
+                 double_support: float = 0.0, push: bool = False, ground: str = "half_space",
+                 distribution_iterations: int | None = None) -> WalkerDiagram:
     """The walking model (MODEL_SPEC §1.2): free body on the ground, spinal and supraspinal layers.
 
     Signal flow in addition to :func:`build_fixed_trunk`::
@@ -313,7 +407,8 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_
     as built; :class:`walker.supraspinal.state_machine.GaitStateMachine`). ``double_support`` [s]: how long after a
     heel strike the trailing leg keeps its stance reflexes (0 as built). ``push``: add a
     :class:`walker.body.perturbation.PushPulse` at the trunk's COM (``applied_spatial_force``; no
-    pulse until its parameter is set).
+    pulse until its parameter is set). ``distribution_iterations`` overrides the pseudo-inverse
+    applications of ``force_distribution`` (:class:`ForceDistribution`).
     """
     check_contact_solver(contact_solver)
     x0 = state_estimate_initial(state_estimate_start)
@@ -322,7 +417,8 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_
     body = body_mod.add_body(builder, time_step=period, fixed_trunk=False, ground=True, contact_approximation=contact_solver,
                              ground_shape=ground)
     core = _add_core(builder, body, period, muscle_substeps=muscle_substeps, force_distribution=force_distribution,
-                     state_estimate_tau=STATE_ESTIMATE_TAU, state_estimate_x0=x0)
+                     state_estimate_tau=STATE_ESTIMATE_TAU, state_estimate_x0=x0,
+                     distribution_iterations=distribution_iterations)
     vest = add_vestibular(builder, body, period)
     builder.Connect(vest.world_sensors, core.inv_dyn.GetInputPort("base_state"))
     contact = builder.AddNamedSystem("contact_sensor", ContactSensor(body))

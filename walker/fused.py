@@ -77,7 +77,8 @@ from .body import plant as body_mod
 from .body.perturbation import PushPulse
 from .body.kinematics import FOOT_ROWS as _FOOT_ROWS, THIGH_ROWS, chain_kinematics, mat3_into, mat_vec
 from .body.plant import R_WM, _joint_limit_kernel
-from .diagrams import STATE_ESTIMATE_TAU, check_contact_solver, set_walking_initial_plant_state, state_estimate_initial
+from .diagrams import (STATE_ESTIMATE_TAU, check_contact_solver, reflex_udot_state0, set_walking_initial_plant_state,
+                       state_estimate_initial)
 from .model.params import N_JOINTS, N_MUSCLES, N_MUSCLES_LEG, initial_joint_angles, mat_file
 from .muscles.mtu import GEOMETRY_SIZE, MuscleBank, _bank_signals, _muscle_state_step, _torque_of, geometry_outputs, mtu_lengths
 from .sensors.contact import ContactSensor, contact_flags_of, sphere_heights_kernel
@@ -408,7 +409,7 @@ class FusedController(LeafSystem):
     """
 
     def __init__(self, body, period: float, *, muscle_substeps: int | None, force_distribution: str, params,
-                 state_estimate_x0, step_duration: float, double_support: float):
+                 state_estimate_x0, step_duration: float, double_support: float, distribution_iterations: int | None = None):
         super().__init__()
         if force_distribution not in FORCE_DISTRIBUTION_METHODS or FORCE_DISTRIBUTION_METHODS[force_distribution] is None:
             allowed = [k for k, v in FORCE_DISTRIBUTION_METHODS.items() if v is not None]
@@ -449,7 +450,9 @@ class FusedController(LeafSystem):
         r = inv_dyn._rnea
         ic = np.zeros(N_IC, np.int64)
         ic[I_NQ], ic[I_NV] = nq, nv
-        ic[I_ITER] = FORCE_DISTRIBUTION_METHODS[force_distribution]
+        ic[I_ITER] = FORCE_DISTRIBUTION_METHODS[force_distribution] if distribution_iterations is None else int(distribution_iterations)
+        if not 1 <= ic[I_ITER] <= 1000:
+            raise ValueError(f"force distribution iterations = {distribution_iterations} is out of range: allowed [1, 1000]")
         ic[I_SUBSTEPS] = muscles.substeps
         ic[I_CIQ], ic[I_CIVX] = inv_dyn._iq, inv_dyn._nq + inv_dyn._iv
         ic[I_RIQ], ic[I_RIV] = r[0], r[1]
@@ -500,9 +503,10 @@ class FusedController(LeafSystem):
         fused_signals_into(out, np.array(plant_state, float), c, self._cf, self._ci)
         return out
 
-    def set_initial_state(self, context, plant_state, *, q0, reflex_filters: str) -> None:
+    def set_initial_state(self, context, plant_state, *, q0, reflex_filters: str, udot_start: str = "zero") -> None:
         """What :meth:`walker.diagrams.WalkerDiagram.initialize` sets besides the plant: muscles with
-        a just-slack tendon at ``q0``, stretch-reflex filters at (u0, l_ce(0), v_ce(0))."""
+        a just-slack tendon at ``q0``, stretch-reflex filters at (u0, l_ce(0), v_ce(0)) and the u̇
+        filter at zero state or u0 (``udot_start``, :func:`walker.diagrams.reflex_udot_state0`)."""
         c = context.get_discrete_state(self._xd).get_value().copy()
         c[C_MUS:C_MUS + 2 * _NM] = self._muscles._initial_state(mtu_lengths(q0), None)
         w = self.signals(plant_state, c)
@@ -514,7 +518,7 @@ class FusedController(LeafSystem):
             raise ValueError(f"reflex_filters must be 'as_built' or 'settled', got {reflex_filters!r}")
         n = _NM
         c[C_REFL:C_REFL + n] = u0
-        c[C_REFL + n:C_REFL + 2 * n] = 0.0
+        c[C_REFL + n:C_REFL + 2 * n] = reflex_udot_state0(udot_start, u0)
         c[C_REFL + 2 * n:C_REFL + 3 * n] = w[_M_LCE:_M_LCE + n]
         c[C_REFL + 3 * n:C_REFL + 4 * n] = w[_M_VCE:_M_VCE + n]
         context.SetDiscreteState(self._xd, c)
@@ -573,18 +577,21 @@ class FusedWalkerDiagram:
     #: the :class:`walker.body.perturbation.PushPulse` on the trunk (``push=True``), else None
     push: object = None
 
-    def initialize(self, context, *, reflex_filters: str = "as_built", forward_speed: float | None = None):
+    def initialize(self, context, *, reflex_filters: str = "as_built", forward_speed: float | None = None,
+                   udot_start: str = "zero"):
         """The walking initial state of MODEL_SPEC §2.9, as :meth:`walker.diagrams.WalkerDiagram.initialize`."""
         pc = self.plant.GetMyMutableContextFromRoot(context)
         q0 = set_walking_initial_plant_state(self.body, pc, forward_speed)
         self.controller.set_initial_state(self.controller.GetMyMutableContextFromRoot(context),
-                                          self.plant.GetPositionsAndVelocities(pc), q0=q0, reflex_filters=reflex_filters)
+                                          self.plant.GetPositionsAndVelocities(pc), q0=q0, reflex_filters=reflex_filters,
+                                          udot_start=udot_start)
 
 
 def build_fused_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_substeps: int | None = None,
                        force_distribution: str = "as_built", params=None, log_period: float | None = None,
                        state_estimate_start: str = "as_built", step_duration: float | None = None,
-                       double_support: float = 0.0, push: bool = False, ground: str = "half_space") -> FusedWalkerDiagram:
+                       double_support: float = 0.0, push: bool = False, ground: str = "half_space",
+                       distribution_iterations: int | None = None) -> FusedWalkerDiagram:
     """The walking model of :func:`walker.diagrams.build_walker` (same arguments, same trajectories)
     with the controller as one :class:`FusedController`.
 
@@ -607,7 +614,7 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", m
     ctrl = builder.AddNamedSystem("controller", FusedController(
         body, period, muscle_substeps=muscle_substeps, force_distribution=force_distribution, params=params,
         state_estimate_x0=x0, step_duration=STEP_DURATION if step_duration is None else step_duration,
-        double_support=double_support))
+        double_support=double_support, distribution_iterations=distribution_iterations))
     builder.Connect(plant.get_state_output_port(), ctrl.plant_state_port)
     builder.Connect(plant.get_generalized_acceleration_output_port(), ctrl.generalized_acceleration_port)
     # C++ split: [logged signals, other block outputs, generalized force]; ONE logger for all the logged

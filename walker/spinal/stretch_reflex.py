@@ -54,7 +54,8 @@ class StretchReflex(LeafSystem):
         )
 
     def set_initial_state(self, context, u0, l_ce0, v_ce0, udot_state0=0.0):
-        """Filter states at t = 0: LPFs at the given values, DER state (default 0, as built)."""
+        """Filter states at t = 0: LPFs at the given values, DER state (default 0, as built: the
+        first u̇ output is the spike u(0)/τ; ``udot_state0 = u0`` starts it settled, u̇ = 0)."""
         n = N_MUSCLES
         x = np.empty(4 * n)
         x[:n], x[n : 2 * n], x[2 * n : 3 * n], x[3 * n :] = u0, udot_state0, l_ce0, v_ce0

@@ -43,6 +43,7 @@ from ..supraspinal import minjerk
 from ..supraspinal.schedule import MovementSchedule
 from . import analysis, plots
 from .animation import write_replay
+from .fixed_settings import MODELS, TARGET_SOURCES, authors_targets, effective_setting, parse_exclude
 from .reporting import advance_monitored, jsonable, progress_printer
 
 STUDIES = ("center-out", "sinusoid", "random")
@@ -116,10 +117,35 @@ class ReachScenario:
     """Scenario of a fixed-trunk reaching study (every field has a bound)."""
 
     study: str = field("center-out", choices=STUDIES)
+    model: str = field("as_built", choices=MODELS,
+                       doc="named fixed-trunk setting (walker.studies.fixed_settings): as_built = the walking "
+                           "controller with the trunk welded; authors_fixed = fits the authors' recorded fixed-trunk runs; "
+                           "improved = beyond them")
     leg: str = field("left", choices=("left", "right"), doc="the moving leg")
     period_s: float = field(1e-3, range=(1e-4, 2e-3), doc="plant step = period of every block")
     muscle_substeps: int = field(0, range=(0, 100), doc="contractile-element substeps per period; 0 = MuscleBank default")
-    force_distribution: str = field("as_built", choices=("as_built", "paper", "nnls"))
+    force_distribution: str = field("as_built", choices=("as_built", "paper", "nnls", "min_stimulation"),
+                                    doc="as_built / paper: 6 / 7 pseudo-inverse applications (force_distribution_iterations "
+                                        "overrides); nnls; min_stimulation: capacity-weighted (walker.supraspinal.weighted_distribution)")
+    force_distribution_iterations: int = field(0, range=(0, 1000),
+                                               doc="pseudo-inverse applications; 0 = the model's (as built 6, paper 7, "
+                                                   "authors_fixed 15)")
+    distribution_exclude: str = field("model", doc="muscles left out of the force distribution: 'model' (the "
+                                                   "setting's), 'none', or names such as 'GAS' or 'GAS,SOL'")
+    reflex_udot_start: str = field("model", choices=("model", "zero", "u0"),
+                                   doc="stretch-reflex u̇ filter at t = 0: zero state (as built, start-up spike) or u(0)")
+    internal_model_limits: str = field("model", choices=("model", "ignored", "predicted"),
+                                       doc="ignored (as built): the inverse dynamics asks the muscles for the whole "
+                                           "torque; predicted: minus the soft-limit torques at the state estimate")
+    muscle_start: str = field("model", choices=("model", "slack", "equilibrium"),
+                              doc="muscles at t = 0: slack tendons, A = 0.01 (as built) or holding the posture at rest")
+    torque_lead_s: float = field(-1.0, range=(-1.0, 0.1),
+                                 doc="phase lead T on the inverse-dynamics torques, τ̃ + T·dτ̃/dt [s]; 0 = none (as built); "
+                                     "-1 = the model's")
+    torque_lead_joints: str = field("all", choices=("all", "hip"), doc="joints the torque lead applies to")
+    targets: str = field("model", choices=("model",) + TARGET_SOURCES,
+                         doc="as_built (IK of ankle points, end postures, sampled) or authors_recorded (joint-space "
+                             "targets recovered from the authors' runs)")
     state_estimate_tau_s: float = field(0.01, range=(0.0, 0.1), doc="LPF time constant of the internal model's state estimate (as built 0.01)")
     trunk_height_m: float = field(1.5, range=(1.05, 3.0), doc="height of the welded trunk COM")
     hold_other_leg: bool = field(True, doc="plan the other leg to hold its initial posture")
@@ -130,6 +156,15 @@ class ReachScenario:
     random: RandomTargets = field(RandomTargets())
 
     def check(self):
+        from ..model.scenario import ScenarioError
+
+        try:
+            parse_exclude(self.distribution_exclude)
+        except ValueError as e:
+            raise ScenarioError(f"distribution_exclude = {self.distribution_exclude!r}: {e}") from None
+        if self.force_distribution_iterations and self.force_distribution == "nnls":
+            raise ScenarioError("force_distribution_iterations applies to the pseudo-inverse methods, not to "
+                                "force_distribution = nnls")
         n = len(self.center_out.targets_m)
         if len(self.center_out.ankle_rad) != n:
             raise ValueError(f"center_out.ankle_rad has {len(self.center_out.ankle_rad)} entries, center_out.targets_m has {n}")
@@ -203,13 +238,16 @@ def center_out_movements(scn: ReachScenario) -> Movements:
     q0 = initial_joint_angles()
     sl = _leg_slice(scn.leg)
     center = q0[sl]
+    T = scn.center_out.movement_time_s
+    if effective_setting(scn).targets == "authors_recorded":
+        rows = authors_targets()["center_out"]
+        return Movements(q0, rows.copy(), np.full(len(rows), T), scn.settle_s)
     rows = []
     for p, qa in zip(scn.center_out.targets_m, scn.center_out.ankle_rad):
         p = np.array(p, float)
         if scn.leg == "right":
             p[2] = -p[2]
         rows += [np.concatenate([leg_ik(p, scn.leg), [qa]]), center]
-    T = scn.center_out.movement_time_s
     return Movements(q0, np.array(rows), np.full(len(rows), T), scn.settle_s)
 
 
@@ -217,7 +255,10 @@ def sinusoid_movements(scn: ReachScenario) -> Movements:
     s = scn.sinusoid
     T = 0.5 / s.frequency_hz
     n = max(int(round(s.duration_s / T)), 1)
-    rows = [np.array(s.posture_b if k % 2 == 0 else s.posture_a, float) for k in range(n)]
+    a, b = s.posture_a, s.posture_b
+    if effective_setting(scn).targets == "authors_recorded":
+        a, b = authors_targets()["sinusoid_a"], authors_targets()["sinusoid_b"]
+    rows = [np.array(b if k % 2 == 0 else a, float) for k in range(n)]
     return Movements(initial_joint_angles(), np.array(rows), np.full(n, T), scn.settle_s)
 
 
@@ -251,8 +292,12 @@ def random_targets(scn: ReachScenario, n: int, rng: np.random.Generator) -> np.n
 
 
 def random_movements(scn: ReachScenario, movement_time: float, index: int) -> Movements:
-    rng = np.random.default_rng([scn.random.seed, index])
-    tg = random_targets(scn, scn.random.movements_per_time, rng)
+    if effective_setting(scn).targets == "authors_recorded":  # the authors' one sequence, for every movement time
+        rec = authors_targets()["random"]
+        tg = rec[np.arange(scn.random.movements_per_time) % len(rec)]
+    else:
+        rng = np.random.default_rng([scn.random.seed, index])
+        tg = random_targets(scn, scn.random.movements_per_time, rng)
     return Movements(initial_joint_angles(), tg, np.full(len(tg), movement_time), scn.settle_s)
 
 
@@ -264,14 +309,18 @@ def simulate(scn: ReachScenario, mv: Movements, progress=None, chunk: float = 0.
     Drake divergence error, and still returns what was logged.
     """
     sched = make_schedule(mv, scn.leg, scn.hold_other_leg)
+    st = effective_setting(scn)
     fd = build_fixed_trunk(
         sched, period=scn.period_s, trunk_height=scn.trunk_height_m,
         muscle_substeps=scn.muscle_substeps or None, force_distribution=scn.force_distribution,
-        state_estimate_tau=scn.state_estimate_tau_s,
+        state_estimate_tau=st.state_estimate_tau_s, distribution_iterations=st.iterations if st.iterations is not None and
+        scn.force_distribution != "nnls" else None, distribution_exclude=st.exclude, limit_aware=st.limit_aware,
+        torque_lead=st.torque_lead_s * (np.ones(N_JOINTS) if scn.torque_lead_joints == "all" else
+                                        np.array([1.0, 1.0, 0.0, 0.0] * 2)),
     )
     sim = Simulator(fd.diagram)
     ctx = sim.get_mutable_context()
-    fd.initialize(ctx, mv.q_start)
+    fd.initialize(ctx, mv.q_start, udot_start=st.udot_start, muscle_start=st.muscle_start)
     sim.Initialize()
     jl = joint_limits()
     t_end = mv.end_time + 1e-9
@@ -402,8 +451,11 @@ def authors_metrics(study: str) -> dict:
     """The same metrics computed on the authors' own fixed-trunk model outputs.
 
     Their runs are resampled at 1 ms; the targets are inferred as the posture at the end of
-    each movement (so an end deviation cannot be computed for them).
+    each movement (so an end deviation cannot be computed for them). ``*_recorded_targets``:
+    the same metric against the targets their planner was given (recovered from their jerk,
+    :mod:`walker.studies.replay`), as our runs with ``targets: authors_recorded`` are measured.
     """
+    rec = authors_targets()
     runs = {k: dict(zip(("tout", "Llegq"), _uniform(v))) for k, v in authors_runs().items()}
     for v in runs.values():
         v["tout"] = v["tout"][:, None]
@@ -412,22 +464,33 @@ def authors_metrics(study: str) -> dict:
         t, q = r["tout"][:, 0], r["Llegq"]
         mv = authors_movements(t, q, 0.5)
         m = center_out_metrics(mv, t, q, "left")
+        mr = center_out_metrics(Movements(mv.q_start, rec["center_out"], mv.durations), t, q, "left")
         return {"run": "out_muscle_b", "targets": "inferred: posture at the end of each movement",
-                **{k: m[k] for k in ("ankle_path_nrmse", "path_length_m", "path_length_vs_ankle_rmse", "path_length_vs_joint_rmse")}}
+                **{k: m[k] for k in ("ankle_path_nrmse", "path_length_m", "path_length_vs_ankle_rmse", "path_length_vs_joint_rmse")},
+                "ankle_path_nrmse_recorded_targets": mr["ankle_path_nrmse"],
+                "end_deviation_max_m_recorded_targets": mr["end_deviation_max_m"]}
     if study == "sinusoid":
         r = runs["out1_muscle"]
         t, q = r["tout"][:, 0], r["Llegq"]
         mv = authors_movements(t, q, 0.5)
-        return {"run": "out1_muscle", "targets": "inferred: posture at the end of each movement", **sinusoid_metrics(mv, t, q, "left")}
-    out = {"run": "out_rnd_m25..m60", "targets": "inferred: posture at the end of each movement", "movement_time_s": [], "nrmse": {j: [] for j in JOINTS}}
+        rows = np.array([rec["sinusoid_b"] if k % 2 == 0 else rec["sinusoid_a"] for k in range(len(mv.durations))])
+        mr = sinusoid_metrics(Movements(mv.q_start, rows, mv.durations), t, q, "left")
+        return {"run": "out1_muscle", "targets": "inferred: posture at the end of each movement", **sinusoid_metrics(mv, t, q, "left"),
+                "nrmse_recorded_targets": mr["nrmse"]}
+    out = {"run": "out_rnd_m25..m60", "targets": "inferred: posture at the end of each movement", "movement_time_s": [],
+           "nrmse": {j: [] for j in JOINTS}, "nrmse_recorded_targets": {j: [] for j in JOINTS}}
     for name, T in (("out_rnd_m25", 0.25), ("out_rnd_m30", 0.3), ("out_rnd_m40", 0.4), ("out_rnd_m50", 0.5), ("out_rnd_m60", 0.6)):
         r = runs[name]
         t, q = r["tout"][:, 0], r["Llegq"]
         mv = authors_movements(t, q, T)
         m = random_sequence_metrics(mv, t, q, "left")
+        n = len(mv.durations)
+        mr = random_sequence_metrics(Movements(mv.q_start, rec["random"][np.arange(n) % len(rec["random"])], mv.durations),
+                                     t, q, "left")
         out["movement_time_s"].append(T)
         for k, j in enumerate(JOINTS):
             out["nrmse"][j].append(float(m["nrmse"][k]))
+            out["nrmse_recorded_targets"][j].append(float(mr["nrmse"][k]))
     return out
 
 
@@ -458,7 +521,7 @@ def run_study(scn: ReachScenario, out_dir, *, replay: bool = True, quiet: bool =
     dump_scenario(scn, out / "scenario.yaml")
     sl = _leg_slice(scn.leg)
     msl = slice(0, N_MUSCLES_LEG) if scn.leg == "left" else slice(N_MUSCLES_LEG, 2 * N_MUSCLES_LEG)
-    summary = {"study": scn.study, "leg": scn.leg, "paper": PAPER[scn.study]}
+    summary = {"study": scn.study, "leg": scn.leg, "setting": effective_setting(scn).as_dict(), "paper": PAPER[scn.study]}
     if scn.study in ("center-out", "sinusoid"):
         mv = center_out_movements(scn) if scn.study == "center-out" else sinusoid_movements(scn)
         res = simulate(scn, mv, progress=None if quiet else progress_printer(scn.study))

@@ -69,7 +69,12 @@ class WalkScenario:
                                 "block per Simulink subsystem (walker.diagrams.build_walker, the reference form)")
     ground: str = field("half_space", choices=("half_space", "brick"),
                         doc="half_space: no edge; brick: the spec's 400 x 400 m brick (MODEL_SPEC §2.1), a walk ends at its edge")
-    force_distribution: str = field("as_built", choices=("as_built", "paper", "nnls"))
+    force_distribution: str = field("as_built", choices=("as_built", "paper", "nnls", "min_stimulation"))
+    force_distribution_iterations: int = field(0, range=(0, 1000),
+                                               doc="pseudo-inverse applications; 0 = the method's (as built 6, paper 7; "
+                                                   "the authors' fixed-trunk runs fit 15)")
+    reflex_udot_start: str = field("zero", choices=("zero", "u0"),
+                                   doc="stretch-reflex u̇ filter at t = 0: zero state (as built, start-up spike) or u(0)")
     muscle_substeps: int = field(0, range=(0, 100), doc="0 = MuscleBank default")
     state_estimate_start: str = field("as_built", choices=("as_built", "settled"))
     reflex_filters: str = field("as_built", choices=("as_built", "settled"))
@@ -88,9 +93,12 @@ class WalkScenario:
     params: ControllerParams = field(ControllerParams())
 
     def check(self):
-        if self.controller == "fused" and self.force_distribution == "nnls":
-            raise ScenarioError("force_distribution = nnls needs controller = block_diagram (the fused controller is compiled, "
-                                "nnls runs scipy); allowed with controller = fused: as_built, paper")
+        if self.controller == "fused" and self.force_distribution in ("nnls", "min_stimulation"):
+            raise ScenarioError(f"force_distribution = {self.force_distribution} needs controller = block_diagram (the fused "
+                                "controller compiles the pseudo-inverse only); allowed with controller = fused: as_built, paper")
+        if self.force_distribution_iterations and self.force_distribution == "nnls":
+            raise ScenarioError("force_distribution_iterations applies to the pseudo-inverse methods, not to "
+                                "force_distribution = nnls")
         r = self.log_period_s / self.period_s
         if abs(r - round(r)) > 1e-9 or round(r) < 1:
             raise ScenarioError(f"log_period_s = {self.log_period_s} must be a whole multiple of period_s = {self.period_s} "
@@ -144,9 +152,11 @@ def make_simulator(scn: WalkScenario, push: bool = False):
     wd = build(period=scn.period_s, contact_solver=scn.contact_solver, muscle_substeps=scn.muscle_substeps or None,
                force_distribution=scn.force_distribution, params=params_vector(scn.params), log_period=scn.log_period_s,
                state_estimate_start=scn.state_estimate_start, step_duration=scn.step_duration_s,
-               double_support=scn.double_support_s, push=push, ground=scn.ground)
+               double_support=scn.double_support_s, push=push, ground=scn.ground,
+               distribution_iterations=scn.force_distribution_iterations or None)
     sim = Simulator(wd.diagram)
-    wd.initialize(sim.get_mutable_context(), reflex_filters=scn.reflex_filters, forward_speed=scn.initial_speed_m_s)
+    wd.initialize(sim.get_mutable_context(), reflex_filters=scn.reflex_filters, forward_speed=scn.initial_speed_m_s,
+                  udot_start=scn.reflex_udot_start)
     sim.Initialize()
     return wd, sim
 

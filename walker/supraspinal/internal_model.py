@@ -347,6 +347,24 @@ def distribute_forces_nnls(tau8, R):
 
 
 FORCE_DISTRIBUTION_METHODS = {"as_built": 6, "paper": 7, "nnls": None}
+#: pseudo-inverse applications that fit the authors' recorded fixed-trunk runs (walker.studies.replay, issue 11)
+AUTHORS_FIXED_ITERATIONS = 15
+
+
+def excluded_columns(exclude=()) -> np.ndarray:
+    """Column mask (22) of the moment-arm matrix: 0 for the muscles named in ``exclude``
+    (short names such as ``"GAS"``, both legs, or full names such as ``"L_GAS"``), 1 otherwise."""
+    from ..model.params import MUSCLE_NAMES
+
+    short = [n.split("_", 1)[1] for n in MUSCLE_NAMES]
+    mask = np.ones(N_MUSCLES)
+    for name in exclude:
+        hits = [i for i, (full, s) in enumerate(zip(MUSCLE_NAMES, short)) if name in (full, s)]
+        if not hits:
+            raise ValueError(f"force distribution: unknown muscle {name!r}; allowed: {', '.join(sorted(set(short)))} "
+                             f"or {', '.join(MUSCLE_NAMES)}")
+        mask[hits] = 0.0
+    return mask
 
 
 class ForceDistribution(LeafSystem):
@@ -354,24 +372,42 @@ class ForceDistribution(LeafSystem):
 
     ``method``: ``"as_built"`` (6 pseudo-inverse applications, the Simulink model),
     ``"paper"`` (7, as the paper states), ``"nnls"`` (exact non-negative least squares).
+    ``iterations`` (optional) overrides the number of pseudo-inverse applications of the
+    iterative methods (the authors' fixed-trunk runs fit 15, :mod:`walker.studies.replay`).
+    ``exclude``: muscles left out of the distribution (their columns of R are zeroed, so
+    F̃ = 0 for them), e.g. ``("GAS",)`` as in some of the authors' fixed-trunk runs.
     Inputs ``joint_torque`` (8), ``moment_arms`` (176 = 8×22 row-major, τ = R F);
     output ``muscle_force`` (22, N). Direct feedthrough, stateless.
     """
 
-    def __init__(self, method: str = "as_built"):
+    def __init__(self, method: str = "as_built", iterations: int | None = None, exclude=()):
         super().__init__()
         if method not in FORCE_DISTRIBUTION_METHODS:
             raise ValueError(f"force distribution method {method!r} not in {sorted(FORCE_DISTRIBUTION_METHODS)}")
+        if iterations is not None:
+            if method == "nnls":
+                raise ValueError("force distribution: iterations apply to the pseudo-inverse methods, not to nnls")
+            if not 1 <= int(iterations) <= 1000:
+                raise ValueError(f"force distribution iterations = {iterations} is out of range: allowed [1, 1000]")
         self.method = method
-        self._iterations = FORCE_DISTRIBUTION_METHODS[method]
+        self._iterations = FORCE_DISTRIBUTION_METHODS[method] if iterations is None else int(iterations)
+        self.exclude = tuple(exclude)
+        self._keep = excluded_columns(self.exclude)
         self.joint_torque_port = self.DeclareVectorInputPort("joint_torque", N_JOINTS)
         self.moment_arms_port = self.DeclareVectorInputPort("moment_arms", N_JOINTS * N_MUSCLES)
         self.muscle_force_port = self.DeclareVectorOutputPort("muscle_force", N_MUSCLES, self._CalcForce)
 
+    @property
+    def iterations(self) -> int | None:
+        return self._iterations
+
     def forces(self, tau8, R) -> np.ndarray:
+        R = np.asarray(R, float)
+        if self.exclude:
+            R = R * self._keep
         if self._iterations is None:
             return distribute_forces_nnls(tau8, R)
-        return distribute_forces(np.asarray(tau8, float), np.asarray(R, float), self._iterations)
+        return distribute_forces(np.asarray(tau8, float), R, self._iterations)
 
     def _CalcForce(self, context, output):
         R = self.moment_arms_port.Eval(context).reshape(N_JOINTS, N_MUSCLES)

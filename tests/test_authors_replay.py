@@ -1,0 +1,131 @@
+"""Block-level fidelity against the authors' recorded fixed-trunk runs (issue 11, walker.studies.replay).
+
+Each test drives one of our blocks (or the open-loop muscle path) with the first seconds of a
+recorded run (``walker/model/data/authors_fixed_trunk_blocks.npz``) and bounds the relative RMS error
+of what it computes against what the run recorded. Bounds are ~1.5-2x the errors measured when
+the replay was built (quoted beside each); the contrasts (soft limits left out, as-built
+distribution, the wrong GAS choice, the u̇ start-up spike) show what each bound detects.
+"""
+import numpy as np
+import pytest
+
+from walker.studies import reaching as R
+from walker.studies import replay as rp
+from walker.studies.fixed_settings import AUTHORS_EXCLUDE, authors_targets
+
+RUNS = ("out1_muscle", "out_muscle_b", "out_rnd_m40")
+#: GAS in the distribution as each run had it (sinusoid, centre-out: in; random: out)
+EXCLUDE = {"out1_muscle": AUTHORS_EXCLUDE["sinusoid"], "out_muscle_b": AUTHORS_EXCLUDE["center-out"],
+           "out_rnd_m40": AUTHORS_EXCLUDE["random"]}
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return {name: rp.load_run(name) for name in RUNS}
+
+
+@pytest.fixture(scope="module")
+def muscle_paths(runs):
+    """Open-loop replays (first 1.2 s) with the authors' setting and three contrasts."""
+    out = {}
+    for name, r in runs.items():
+        ex = EXCLUDE[name]
+        other = () if ex else ("GAS",)
+        out[name] = {
+            "authors": rp.muscle_path(r, iterations=15, exclude=ex, udot_start="u0", t_end=1.2),
+            "as_built": rp.muscle_path(r, iterations=6, exclude=ex, udot_start="u0", t_end=1.2),
+            "other_gas": rp.muscle_path(r, iterations=15, exclude=other, udot_start="u0", t_end=1.2),
+        }
+    out["out1_muscle"]["spike"] = rp.muscle_path(runs["out1_muscle"], iterations=15, udot_start="zero", t_end=0.3)
+    return out
+
+
+@pytest.mark.parametrize("name", RUNS)
+def test_body_gives_the_recorded_acceleration_from_the_recorded_torques_and_soft_limits(runs, name):
+    r = runs[name].window(1.0)
+    err = rp.relative_rms(rp.body_acceleration(r), r.qdd)
+    # measured (2 s): out1 0.21/0.12/0.33/2.0 %, out_muscle_b 0.06/0.12/0.19/1.7 %, out_rnd_m40 0.17/0.12/0.74/2.8 %
+    assert np.all(err < [0.005, 0.005, 0.015, 0.05]), err
+    # without the soft-limit torques (§2.5) hip pitch and knee are off by tens of per cent
+    err0 = rp.relative_rms(rp.body_acceleration(r, with_limits=False), r.qdd)
+    assert err0[0] > 0.2 and err0[2] > 0.5, err0
+
+
+def _recorded_targets(name):
+    tg = authors_targets()
+    if name == "out1_muscle":
+        return np.array([tg["sinusoid_b"], tg["sinusoid_a"]] * 10)
+    return tg["center_out"] if name == "out_muscle_b" else tg["random"]
+
+
+@pytest.mark.parametrize("name", RUNS)
+def test_planner_gives_the_recorded_jerk_for_constant_joint_space_targets(runs, name):
+    r = runs[name]
+    _, T = rp._remaining(r)
+    m = (T > 0.03) & (T < r.movement_time - 1e-3)  # outside the 0.03-s freeze and the phase reset
+    cols = [0, 1, 3]  # the recorded knee jerk is 0
+    err = rp.relative_rms(rp.planner_jerk(r, _recorded_targets(name))[m][:, cols], r.jerk[m][:, cols])
+    assert np.all(err < 0.005), err  # measured <= 0.19 % (hip roll, out_rnd_m40)
+
+
+def test_as_built_sinusoid_postures_are_not_the_recorded_targets(runs):
+    r = runs["out1_muscle"]
+    _, T = rp._remaining(r)
+    m = (T > 0.03) & (T < r.movement_time - 1e-3)
+    j = rp.planner_jerk(r, np.array([R.SINUSOID_B, R.SINUSOID_A] * 10))
+    err = rp.relative_rms(j[m][:, [0, 1, 3]], r.jerk[m][:, [0, 1, 3]])
+    assert np.all(err > 0.1), err  # measured 19 / 30 / 19 %
+
+
+def test_recovered_targets_are_the_shipped_ones(runs):
+    r = runs["out_muscle_b"]
+    rec = rp.recover_targets(r, decimals=None)  # 4 movements in the 2-s extract
+    shipped = authors_targets()["center_out"][: len(rec)]
+    np.testing.assert_allclose(rec[:, [0, 1, 3]], shipped[:, [0, 1, 3]], atol=1e-5)
+    np.testing.assert_allclose(rec[:, 2], shipped[:, 2], atol=5e-3)  # knee: from d/dt of the desired acceleration
+
+
+#: measured relative torque errors (0.2-1.2 s) with 15 applications and the run's GAS choice ->
+#: bounds; measured on 0.2-2 s: out1 0.5/0.5/3.0/18 %, out_muscle_b 0.6/1.4/1.5/14 %, out_rnd_m40 0.7/1.4/1.1/1.6 %
+TORQUE_BOUNDS = {"out1_muscle": [0.015, 0.02, 0.06, 0.3], "out_muscle_b": [0.015, 0.03, 0.04, 0.3],
+                 "out_rnd_m40": [0.015, 0.03, 0.03, 0.05]}
+
+
+@pytest.mark.parametrize("name", RUNS)
+def test_muscle_path_with_15_applications_realises_the_recorded_torques(muscle_paths, name):
+    err = muscle_paths[name]["authors"].relative_error(0.2)
+    assert np.all(err < TORQUE_BOUNDS[name]), err
+
+
+@pytest.mark.parametrize("name", RUNS)
+def test_as_built_6_applications_miss_the_recorded_hip_roll_torque(muscle_paths, name):
+    err6 = muscle_paths[name]["as_built"].relative_error(0.2)
+    err15 = muscle_paths[name]["authors"].relative_error(0.2)
+    # 6 applications deliver 1 - 0.8^6 = 74 % of an adduction torque: measured 21-32 % hip-roll error
+    assert err6[1] > 0.12 and err6[1] > 5 * err15[1], (err6, err15)
+
+
+@pytest.mark.parametrize("name", RUNS)
+def test_gas_in_or_out_of_the_distribution_as_the_run_had_it(muscle_paths, name):
+    right = muscle_paths[name]["authors"].relative_error(0.2)
+    wrong = muscle_paths[name]["other_gas"].relative_error(0.2)
+    assert wrong[3] > 2.5 * right[3], (right, wrong)  # the ankle torque tells (measured 3-90x)
+
+
+def test_udot_filter_started_at_u0_has_no_start_up_burst(muscle_paths):
+    spike, settled = muscle_paths["out1_muscle"]["spike"], muscle_paths["out1_muscle"]["authors"]
+    w = slice(0, 200)  # first 200 ms
+    rms = lambda p: float(np.sqrt(np.mean((p.muscle_torque[w, :4] - p.recorded_torque[w, :4]) ** 2)))
+    # measured: 16.7 N·m with the u̇ filter at zero state (hip −18/−49/−106 N·m at 5/10/20 ms,
+    # recorded +0.8/+0.8/+0.4), 1.6 N·m started at u(0)
+    assert rms(spike) > 8.0 and rms(settled) < 3.0, (rms(spike), rms(settled))
+    assert spike.muscle_torque[20, 0] < -50.0 < settled.muscle_torque[20, 0]
+
+
+def test_replay_rejects_unknown_runs_and_options(runs):
+    with pytest.raises(KeyError, match="available"):
+        rp.load_run("out9_muscle")
+    with pytest.raises(ValueError, match="udot_start"):
+        rp.muscle_path(runs["out1_muscle"], udot_start="spike", t_end=0.01)
+    with pytest.raises(ValueError, match="unknown muscle"):
+        rp.muscle_path(runs["out1_muscle"], exclude=("GASTRO",), t_end=0.01)
