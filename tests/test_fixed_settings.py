@@ -24,6 +24,9 @@ def test_as_built_stays_the_default_and_authors_fixed_applies_every_ingredient()
         st = effective_setting(R.ReachScenario(study=study, model="authors_fixed"))
         assert (st.iterations, st.exclude, st.udot_start, st.targets) == (15, ex, "u0", "authors_recorded")
         assert st.state_estimate_tau_s == 0.01 and st.muscle_start == "slack"
+    st = effective_setting(R.ReachScenario(study="random", model="improved"))
+    assert (st.iterations, st.exclude, st.udot_start, st.muscle_start, st.state_estimate_tau_s) == (15, ("GAS",), "u0",
+                                                                                                     "equilibrium", 0.0)
     # an explicit field overrides the named setting
     st = effective_setting(load_scenario(R.ReachScenario, None, ["study=random", "model=authors_fixed",
                                                                  "force_distribution_iterations=20", "distribution_exclude=none"]))

@@ -19,8 +19,11 @@ targets                       as built         joint-space targets recovered fro
 ``out_muscle_b``, sinusoid = its end postures, random = sampled. ``authors_recorded``: the
 targets the authors' planner was given (``walker/model/data/authors_fixed_trunk_targets.json``).
 
-``improved`` (beyond the authors' model, with the trunk fixed): the authors' setting with
-:data:`IMPROVED` changes (see the README's fixed-trunk table for its numbers).
+``improved`` (beyond the authors' model, with the trunk fixed): the authors' setting with the
+:data:`IMPROVED` changes — the muscles start in isometric equilibrium with the posture-holding
+forces instead of slack (``muscle_start``) and the internal model's state estimate is undelayed
+(``state_estimate_tau_s = 0``); the README's fixed-trunk tables give its numbers and those of
+the other options tried (``torque_lead_s``, ``internal_model_limits``, ``min_stimulation``).
 
 A field left at ``"model"`` (or 0 for the iterations) takes the value of the named setting;
 any other value overrides it, so ``--set model=authors_fixed --set force_distribution_iterations=20``
@@ -68,7 +71,7 @@ class FixedSetting:
 
 
 #: what ``improved`` changes relative to ``authors_fixed``, applied by :func:`effective_setting`
-IMPROVED = {"exclude_gas_always": False, "state_estimate_tau_s": 0.0, "internal_model_limits": "ignored", "torque_lead_s": 0.0,
+IMPROVED = {"state_estimate_tau_s": 0.0, "internal_model_limits": "ignored", "torque_lead_s": 0.0,
             "muscle_start": "equilibrium"}
 
 
@@ -96,11 +99,8 @@ def effective_setting(scn) -> FixedSetting:
         it = None if fd == "nnls" else AUTHORS_FIXED_ITERATIONS
         ex, ud, tg = AUTHORS_EXCLUDE[scn.study], "u0", "authors_recorded"
     tau = scn.state_estimate_tau_s
-    if model == "improved":
-        if IMPROVED["exclude_gas_always"]:
-            ex = ("GAS",)
-        if tau == 0.01:  # the as-built default: the improved setting changes it
-            tau = IMPROVED["state_estimate_tau_s"]
+    if model == "improved" and tau == 0.01:  # left at the as-built default: the improved setting changes it
+        tau = IMPROVED["state_estimate_tau_s"]
     if scn.force_distribution_iterations:
         if fd == "nnls":
             raise ValueError("force_distribution_iterations applies to the pseudo-inverse methods, not to nnls")
