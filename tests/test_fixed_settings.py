@@ -44,7 +44,8 @@ def test_bad_settings_name_the_field():
     with pytest.raises(ScenarioError, match="model = 'authors' is not allowed"):
         load_scenario(R.ReachScenario, None, ["model=authors"])
     with pytest.raises(ScenarioError, match="not to force_distribution = nnls"):
-        load_scenario(WalkScenario, None, ["force_distribution=nnls", "force_distribution_iterations=15"])
+        load_scenario(WalkScenario, None, ["controller=block_diagram", "force_distribution=nnls",
+                                           "force_distribution_iterations=15"])
 
 
 def test_authors_setting_uses_the_recorded_joint_space_targets():
