@@ -1,4 +1,4 @@
-"""Block-level fidelity against the authors' recorded fixed-trunk runs (issue 11, walker.studies.replay).
+"""Block-level fidelity against the authors' recorded fixed-trunk runs (issue 11, walker.studies.authors_replay).
 
 Each test drives one of our blocks (or the open-loop muscle path) with the first seconds of a
 recorded run (``walker/model/data/authors_fixed_trunk_blocks.npz``) and bounds the relative RMS error
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from walker.studies import reaching as R
-from walker.studies import replay as rp
+from walker.studies import authors_replay as rp
 from walker.studies.fixed_settings import AUTHORS_EXCLUDE, authors_targets
 
 RUNS = ("out1_muscle", "out_muscle_b", "out_rnd_m40")

@@ -2,7 +2,7 @@
 
 The authors ran the fixed-trunk studies with a separate Simulink model
 (``RamadanModel_fixed2.slx``, MODEL_SPEC §7.1) that is not available; only its recorded
-outputs are. Replaying those through our blocks (:mod:`walker.studies.replay`) shows where it differs
+outputs are. Replaying those through our blocks (:mod:`walker.studies.authors_replay`) shows where it differs
 from the walking model as built, and each difference is a field of the reach scenario:
 
 ============================  ===============  =====================================================

@@ -453,7 +453,7 @@ def authors_metrics(study: str) -> dict:
     Their runs are resampled at 1 ms; the targets are inferred as the posture at the end of
     each movement (so an end deviation cannot be computed for them). ``*_recorded_targets``:
     the same metric against the targets their planner was given (recovered from their jerk,
-    :mod:`walker.studies.replay`), as our runs with ``targets: authors_recorded`` are measured.
+    :mod:`walker.studies.authors_replay`), as our runs with ``targets: authors_recorded`` are measured.
     """
     rec = authors_targets()
     runs = {k: dict(zip(("tout", "Llegq"), _uniform(v))) for k, v in authors_runs().items()}

@@ -347,7 +347,7 @@ def distribute_forces_nnls(tau8, R):
 
 
 FORCE_DISTRIBUTION_METHODS = {"as_built": 6, "paper": 7, "nnls": None}
-#: pseudo-inverse applications that fit the authors' recorded fixed-trunk runs (walker.studies.replay, issue 11)
+#: pseudo-inverse applications that fit the authors' recorded fixed-trunk runs (walker.studies.authors_replay, issue 11)
 AUTHORS_FIXED_ITERATIONS = 15
 
 
@@ -373,7 +373,7 @@ class ForceDistribution(LeafSystem):
     ``method``: ``"as_built"`` (6 pseudo-inverse applications, the Simulink model),
     ``"paper"`` (7, as the paper states), ``"nnls"`` (exact non-negative least squares).
     ``iterations`` (optional) overrides the number of pseudo-inverse applications of the
-    iterative methods (the authors' fixed-trunk runs fit 15, :mod:`walker.studies.replay`).
+    iterative methods (the authors' fixed-trunk runs fit 15, :mod:`walker.studies.authors_replay`).
     ``exclude``: muscles left out of the distribution (their columns of R are zeroed, so
     F̃ = 0 for them), e.g. ``("GAS",)`` as in some of the authors' fixed-trunk runs.
     Inputs ``joint_torque`` (8), ``moment_arms`` (176 = 8×22 row-major, τ = R F);

@@ -5,7 +5,7 @@ recorded outputs (``flexiblewalker_fixed_trunk_outputs.npz``: per run ``tout``, 
 = [q, q̇, q̈] of the left (swing) leg, ``Rlegq``, ``DesiredAccelerations``, ``MuscleTorque``,
 ``Jerk``, …). Each function below drives one block, or the open-loop muscle path, with a recorded
 run and returns what the block computes beside what the run recorded, so that the first block
-that disagrees can be found — and pinned by tests (``tests/test_replay.py``):
+that disagrees can be found — and pinned by tests (``tests/test_authors_replay.py``):
 
 * :func:`body_acceleration` — the welded-trunk plant: recorded muscle torques + the soft-limit
   torques (§2.5) at the recorded (q, q̇) → q̈, against the recorded q̈;
