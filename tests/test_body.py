@@ -12,11 +12,14 @@ from pydrake.systems.framework import DiagramBuilder
 
 from walker.body import sdf_gen
 from walker.body.plant import (
+    DEFAULT_CONTACT_SOLVER,
     NEUTRAL_JOINT_ANGLES,
     R_WM,
     TRUNK_INERTIA_BODY,
     JointLimits,
     add_body,
+    available_contact_solvers,
+    drake_version,
     failure_reason,
     joint_limit_torque,
     make_controller_plant,
@@ -24,7 +27,9 @@ from walker.body.plant import (
     world_to_model,
 )
 from walker.model.params import JOINT_NAMES, LEGS, initial_joint_angles, joint_index, mat_file, raw
+from walker.model.scenario import ScenarioError, load_scenario
 from walker.sensors.vestibular import body_frame_sensors, euler_xyz_intrinsic, heading_frame
+from walker.studies.walking import WalkScenario
 
 BODY = raw()["body"]
 IC = raw()["initial_conditions"]["trunk"]
@@ -508,7 +513,28 @@ def test_fixed_trunk(fixed):
 # --------------------------------------------------------------------------------------
 # Contact (MODEL_SPEC §2.7)
 # --------------------------------------------------------------------------------------
-@pytest.mark.parametrize("approximation", ["tamsi", "sap"])
+#: every contact solver walker knows; those the installed Drake lacks (TAMSI after 1.51) are skipped
+CONTACT_SOLVERS = [pytest.param(s, marks=pytest.mark.skipif(s not in available_contact_solvers(),
+                                                            reason=f"Drake {drake_version()} has no {s}"))
+                   for s in ("tamsi", "sap", "similar", "lagged")]
+
+
+def test_default_contact_solver_exists_and_a_missing_one_is_a_clear_error():
+    """The default solver is one the installed Drake has; asking for one it lacks names the
+    field, the value, the solvers it has and its version (issue 9)."""
+    have = available_contact_solvers()
+    assert DEFAULT_CONTACT_SOLVER in have and "sap" in have
+    if "tamsi" not in have:
+        with pytest.raises(ScenarioError, match=r"contact_solver = 'tamsi' is not available in the installed Drake "
+                                                r"\d+\.\d+.*: choose one of " + ", ".join(have)):
+            load_scenario(WalkScenario, None, ["contact_solver=tamsi"])
+    with pytest.raises(ScenarioError, match=r"contact_approximation = 'tamsy' is not available .* \(walker knows tamsi"):
+        add_body(DiagramBuilder(), contact_approximation="tamsy")
+    with pytest.raises(ScenarioError, match=r"contact_solver = 'tamsy' is not allowed: choose one of tamsi, sap"):
+        load_scenario(WalkScenario, None, ["contact_solver=tamsy"])
+
+
+@pytest.mark.parametrize("approximation", CONTACT_SOLVERS)
 def test_passive_drop_lands_on_ground(approximation):
     """Neutral pose, soles 2 cm up, zero joint torques, 0.5 s: the feet land and stay on
     the ground (the legs fold, so by 0.5 s the load on the spheres is small)."""
@@ -551,7 +577,7 @@ def _balanced_stance(body, pc):
         j.Lock(pc)
 
 
-@pytest.mark.parametrize("approximation", ["tamsi", "sap"])
+@pytest.mark.parametrize("approximation", CONTACT_SOLVERS)
 def test_static_stance_penetration(approximation):
     """Balanced rigid stance on 8 spheres: delta = m g / (8 k) with the pair stiffness
     k = 58,860 N/m (checks the 2 k per side series combination, MODEL_SPEC §2.7)."""

@@ -352,9 +352,9 @@ class WalkerDiagram:
 
 
 def check_contact_solver(contact_solver: str) -> None:
-    """A clear error for a contact solver the walking builders do not know."""
-    if contact_solver not in ("tamsi", "sap", "similar", "lagged"):
-        raise ValueError(f"contact_solver must be one of tamsi, sap, similar, lagged; got {contact_solver!r}")
+    """A clear error (:class:`walker.model.scenario.ScenarioError`) for a contact solver that walker
+    does not know or the installed Drake lacks (:func:`walker.body.plant.check_contact_solver`)."""
+    body_mod.check_contact_solver(contact_solver)
 
 
 def state_estimate_initial(state_estimate_start: str) -> np.ndarray:
@@ -383,7 +383,7 @@ def set_walking_initial_plant_state(body, plant_context, forward_speed: float | 
     return q0
 
 
-def build_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_substeps: int | None = None,
+def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT_CONTACT_SOLVER, muscle_substeps: int | None = None,
                  force_distribution: str = "as_built", params=None, log_period: float | None = None,
                  state_estimate_start: str = "as_built", step_duration: float | None = None,
                  double_support: float = 0.0, push: bool = False, ground: str = "half_space",

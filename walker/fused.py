@@ -587,7 +587,7 @@ class FusedWalkerDiagram:
                                           udot_start=udot_start)
 
 
-def build_fused_walker(*, period: float = 1e-3, contact_solver: str = "tamsi", muscle_substeps: int | None = None,
+def build_fused_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT_CONTACT_SOLVER, muscle_substeps: int | None = None,
                        force_distribution: str = "as_built", params=None, log_period: float | None = None,
                        state_estimate_start: str = "as_built", step_duration: float | None = None,
                        double_support: float = 0.0, push: bool = False, ground: str = "half_space",

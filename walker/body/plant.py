@@ -58,6 +58,46 @@ from ..model.params import (
 )
 from .sdf_gen import CONTACT_POINTS, contact_properties, trunk_spatial_inertia, walker_sdf
 
+#: The discrete contact solvers walker knows (Drake's ``discrete_contact_approximation`` names).
+#: TAMSI is deprecated in Drake 1.51 and removed in later releases: :func:`available_contact_solvers`
+#: says which ones the installed Drake has.
+CONTACT_SOLVERS = ("tamsi", "sap", "similar", "lagged")
+#: The default contact solver (chosen on 100-s walks on Drake 1.51.1 and 1.58.0; see the README).
+DEFAULT_CONTACT_SOLVER = "tamsi"
+
+
+def drake_version() -> str:
+    """The installed Drake's version (``"1.51.1"``), or ``"unknown"``."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("drake")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def available_contact_solvers() -> tuple[str, ...]:
+    """The names of :data:`CONTACT_SOLVERS` that the installed Drake offers (its
+    ``DiscreteContactApproximation`` members ``kTamsi``, ``kSap``, …)."""
+    from pydrake.multibody.plant import DiscreteContactApproximation
+
+    members = {m.lower() for m in DiscreteContactApproximation.__members__}
+    return tuple(s for s in CONTACT_SOLVERS if "k" + s in members)
+
+
+def check_contact_solver(value: str, key: str = "contact_solver") -> str:
+    """``value`` if the installed Drake has that solver, else a :class:`walker.model.scenario.ScenarioError`
+    naming ``key``, the value, the solvers this Drake has and its version."""
+    from ..model.scenario import ScenarioError
+
+    have = available_contact_solvers()
+    if value not in have:
+        known = "" if value in CONTACT_SOLVERS else f" (walker knows {', '.join(CONTACT_SOLVERS)})"
+        raise ScenarioError(f"{key} = {value!r} is not available in the installed Drake {drake_version()}: "
+                            f"choose one of {', '.join(have)}{known}")
+    return value
+
+
 #: Model world (y up) -> Drake world (z up): ``p_W = R_WM p_M`` (MODEL_SPEC §2.1).
 R_WM = RotationMatrix.MakeXRotation(np.pi / 2)
 _R_WM = R_WM.matrix()
@@ -384,7 +424,7 @@ def add_body(
     fixed_trunk: bool = False,
     trunk_position_model=(0.0, 1.5, 0.0),
     ground: bool | None = None,
-    contact_approximation: str = "tamsi",
+    contact_approximation: str = DEFAULT_CONTACT_SOLVER,
     stiction_tolerance: float | None = None,
     ground_shape: str = "half_space",
 ) -> Body:
@@ -401,9 +441,12 @@ def add_body(
         ground_shape: ``"half_space"`` (default): a ground without an edge; ``"brick"``: the
             spec's 400 × 0.1 × 400 m brick (§2.1), whose edge ends a walk after ~160 s. Both give
             the same point contact (the spheres only touch the top face).
-        contact_approximation: Drake discrete contact approximation ("tamsi", "sap",
-            "similar", "lagged"). SAP uses the relaxation time (exact spec damping), TAMSI
-            and similar/lagged the Hunt–Crossley dissipation (see :mod:`walker.body.sdf_gen`).
+        contact_approximation: Drake discrete contact approximation, one of
+            :func:`available_contact_solvers` ("tamsi" only where Drake still has it, ≤ 1.51;
+            default :data:`DEFAULT_CONTACT_SOLVER`). SAP uses the relaxation time (exact spec
+            damping), TAMSI and similar/lagged the Hunt–Crossley dissipation (see
+            :mod:`walker.body.sdf_gen`). Without contact (fixed trunk) all four give the same
+            motion (to 3e-13 rad over 2 s of the centre-out study on Drake 1.51.1).
         stiction_tolerance: TAMSI's friction regularisation [m/s]; default the spec's
             critical velocity v_c = 0.01 m/s (§2.7).
 
@@ -416,6 +459,7 @@ def add_body(
         ground = not fixed_trunk
     if stiction_tolerance is None:
         stiction_tolerance = float(raw()["contact"]["friction"]["critical_velocity_m_s"])
+    check_contact_solver(contact_approximation, "contact_approximation")
     config = MultibodyPlantConfig(
         time_step=time_step,
         contact_model="point",

@@ -22,7 +22,7 @@ import yaml
 from pydrake.systems.analysis import Simulator
 
 from ..body.kinematics import FOOT_ROWS, chain_kinematics
-from ..body.plant import FOOT_COM, failure_reason, world_to_model
+from ..body.plant import CONTACT_SOLVERS, DEFAULT_CONTACT_SOLVER, FOOT_COM, check_contact_solver, failure_reason, world_to_model
 from ..diagrams import build_walker
 from ..fused import build_fused_walker
 from ..model.params import DATA_DIR, LEGS, MUSCLE_NAMES, PARAM_GROUPS, PARAM_NAMES, ControllerParams, params_vector, raw
@@ -62,7 +62,9 @@ class WalkScenario:
 
     duration_s: float = field(20.0, range=(0.01, 7200.0), doc="simulated time")
     period_s: float = field(1e-3, range=(5e-4, 2e-3), doc="plant and block period")
-    contact_solver: str = field("tamsi", choices=("tamsi", "sap", "similar", "lagged"))
+    contact_solver: str = field(DEFAULT_CONTACT_SOLVER, choices=CONTACT_SOLVERS,
+                                doc="Drake's discrete contact approximation; only those the installed Drake has "
+                                    "(TAMSI is gone after Drake 1.51)")
     controller: str = field("fused", choices=("fused", "block_diagram"),
                             doc="fused = the whole controller as one compiled Drake system (walker.fused: the same "
                                 "kernels and trajectories as the block diagram, ~3x faster); block_diagram = one Drake "
@@ -93,6 +95,7 @@ class WalkScenario:
     params: ControllerParams = field(ControllerParams())
 
     def check(self):
+        check_contact_solver(self.contact_solver)
         if self.controller == "fused" and self.force_distribution in ("nnls", "min_stimulation"):
             raise ScenarioError(f"force_distribution = {self.force_distribution} needs controller = block_diagram (the fused "
                                 "controller compiles the pseudo-inverse only); allowed with controller = fused: as_built, paper")
