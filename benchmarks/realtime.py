@@ -1,20 +1,29 @@
 """Real-time factor (simulated s per wall s, one core) of the bare plant and the diagrams.
 
-Measured side by side in one run, so their ratio is meaningful on any machine::
+Measured side by side in one run, so their ratios are meaningful on any machine::
 
     python benchmarks/realtime.py --out benchmarks/results/realtime.json
+    python benchmarks/realtime.py --contact-solvers all --out …   # + every solver this Drake has
 
 * ``bare_plant_rtf`` — the fixed-trunk plant alone at the same step, its joints held
   by a C++ PD law (joint torques from a ``MatrixGain`` on the state): the floor that
   no controller can beat;
 * ``fixed_trunk_rtf`` — the full fixed-trunk diagram (planner, internal model, stretch
   reflex, 22 muscles) during the centre-out study;
-* ``walking_rtf`` — what ``walker walk`` runs by default (default contact solver, TAMSI; the
-  default parameter set; the default ``controller = fused``, :mod:`walker.fused`) over its
-  first 4 s from the mid-stride initial state, ``walking_block_diagram_rtf`` the same walk with
+* ``walking_rtf`` — what ``walker walk`` runs by default (default scenario, contact solver,
+  parameter set and ``controller``, i.e. ``fused``, :mod:`walker.fused`) over its first 4 s
+  from the mid-stride initial state; ``walking_block_diagram_rtf`` — the same walk with
   ``controller = block_diagram`` (one Drake block per subsystem, the reference form; the same
-  trajectory), and ``bare_walking_plant_rtf`` the floating plant alone on the ground at the
-  same step (zero joint torques).
+  trajectory). Should :class:`walker.studies.walking.WalkScenario` have no ``controller``
+  field (or default to ``block_diagram``), both are the same runs and ``walking_paths`` says so;
+* ``bare_walking_plant_rtf`` — the floating plant alone on the ground at the same step and
+  solver (zero joint torques), and ``walking_over_bare_walking_plant`` =
+  ``walking_rtf / bare_walking_plant_rtf`` (``walking_block_diagram_over_bare_walking_plant``
+  likewise).
+
+``drake_version`` and ``contact_solver`` (the default one, used for the headline figures) are
+recorded; ``--contact-solvers`` adds ``by_contact_solver`` with the walking and bare-plant
+figures of each solver named (``all``: every solver the installed Drake has).
 
 Each figure is the best of ``--repeats`` runs (``median`` gives the medians; the VM this
 project is developed on varies by ±20 % from run to run).
@@ -25,10 +34,14 @@ import argparse
 import json
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # this checkout's walker, not another installed one
 
 
 def _pin_one_core():
@@ -90,15 +103,35 @@ def fixed_trunk(sim_time: float) -> float:
     return sim_time / (time.perf_counter() - t0)
 
 
-def walking(sim_time: float, contact_solver: str = "tamsi", controller: str | None = None) -> float:
-    """The default scenario of ``walker walk`` (its default ``controller``, or the one named)."""
+#: the WalkScenario field that picks the controller's implementation (if the package has one)
+CONTROLLER_FIELD = "controller"
+#: its value for the reference block diagram
+BLOCK_DIAGRAM = "block_diagram"
+
+
+def controller_choice() -> tuple[str | None, tuple]:
+    """``(default, choices)`` of ``WalkScenario.controller``, or ``(None, ())`` if there is no such field."""
+    import dataclasses
+
+    from walker.studies.walking import WalkScenario
+
+    f = {f.name: f for f in dataclasses.fields(WalkScenario)}.get(CONTROLLER_FIELD)
+    if f is None:
+        return None, ()
+    return f.default, tuple(f.metadata.get("choices", ()))
+
+
+def walking(sim_time: float, contact_solver: str | None = None, controller: str | None = None) -> float:
+    """The default walk of ``walker walk`` (its scenario and parameter set); ``contact_solver`` and
+    ``controller`` override the scenario's fields when given."""
     from walker.studies import walking as W
     from walker.model.scenario import load_scenario
 
-    # the default scenario and parameter set of `walker walk`
-    overrides = [f"{k}={v}" for k, v in W.load_params_file(W.DEFAULT_PARAM_SET).items()] + [f"contact_solver={contact_solver}"]
+    overrides = [f"{k}={v}" for k, v in W.load_params_file(W.DEFAULT_PARAM_SET).items()]
+    if contact_solver is not None:
+        overrides.append(f"contact_solver={contact_solver}")
     if controller is not None:
-        overrides.append(f"controller={controller}")
+        overrides.append(f"{CONTROLLER_FIELD}={controller}")
     _, sim = W.make_simulator(load_scenario(W.WalkScenario, None, overrides))
     sim.AdvanceTo(0.05)
     t0 = time.perf_counter()
@@ -106,16 +139,16 @@ def walking(sim_time: float, contact_solver: str = "tamsi", controller: str | No
     return sim_time / (time.perf_counter() - t0)
 
 
-def bare_walking_plant(sim_time: float, contact_solver: str = "tamsi", period: float = 1e-3) -> float:
+def bare_walking_plant(sim_time: float, contact_solver: str | None = None, period: float = 1e-3) -> float:
     """The floating plant on the ground with zero joint torques, from the walking initial state (≤ 2 s: it falls)."""
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from walker.body.plant import add_body
+    from walker.body.plant import DEFAULT_CONTACT_SOLVER, add_body
 
     b = DiagramBuilder()
-    body = add_body(b, time_step=period, contact_approximation=contact_solver)
+    body = add_body(b, time_step=period, contact_approximation=contact_solver or DEFAULT_CONTACT_SOLVER)
     zero = b.AddSystem(ConstantVectorSource(np.zeros(body.plant.num_velocities())))
     b.Connect(zero.get_output_port(), body.plant.get_applied_generalized_force_input_port())
     d = b.Build()
@@ -131,25 +164,69 @@ def main(argv=None):
     ap.add_argument("--out", default="benchmarks/results/realtime.json")
     ap.add_argument("--sim-time", type=float, default=4.0, help="simulated seconds per measurement")
     ap.add_argument("--repeats", type=int, default=3, help="best of N")
+    ap.add_argument("--contact-solvers", nargs="*", default=[], metavar="SOLVER",
+                    help="also measure walking and the bare walking plant with these solvers ('all': every one "
+                         "the installed Drake has)")
     args = ap.parse_args(argv)
     _pin_one_core()
-    res = {"bare_plant_rtf": [], "fixed_trunk_rtf": [], "walking_rtf": [], "walking_block_diagram_rtf": [],
-           "bare_walking_plant_rtf": []}
+    from walker.body.plant import available_contact_solvers, check_contact_solver, drake_version
+    from walker.studies.walking import WalkScenario
+
+    default_solver = WalkScenario().contact_solver
+    extra = list(available_contact_solvers()) if args.contact_solvers == ["all"] else args.contact_solvers
+    extra = [check_contact_solver(c, "--contact-solvers") for c in extra if c != default_solver]
+    ctrl_default, ctrl_choices = controller_choice()
+    if ctrl_default is None:
+        paths = (f"WalkScenario has no '{CONTROLLER_FIELD}' field: the walk of `walker walk` is the block diagram, "
+                 "so walking_rtf and walking_block_diagram_rtf are the same runs")
+        block = None
+    elif BLOCK_DIAGRAM not in ctrl_choices:
+        raise SystemExit(f"WalkScenario.{CONTROLLER_FIELD} has no {BLOCK_DIAGRAM!r} choice ({', '.join(ctrl_choices)})")
+    elif ctrl_default == BLOCK_DIAGRAM:
+        paths = (f"{CONTROLLER_FIELD} defaults to {BLOCK_DIAGRAM}: walking_rtf and walking_block_diagram_rtf "
+                 "are the same runs")
+        block = None
+    else:
+        paths = (f"walking_rtf: {CONTROLLER_FIELD}={ctrl_default} (the default); "
+                 f"walking_block_diagram_rtf: {CONTROLLER_FIELD}={BLOCK_DIAGRAM}; measured alternately")
+        block = BLOCK_DIAGRAM
+
+    keys = ["bare_plant_rtf", "fixed_trunk_rtf", "walking_rtf", "walking_block_diagram_rtf", "bare_walking_plant_rtf"]
+    res = {k: [] for k in keys}
+    by_solver = {c: {"walking_rtf": [], "bare_walking_plant_rtf": []} for c in extra}
     fixed_trunk(0.05)  # warm-up (numba, imports)
     walking(0.05)
-    walking(0.05, controller="block_diagram")
+    if block is not None:
+        walking(0.05, controller=block)
     for _ in range(args.repeats):
         res["bare_plant_rtf"].append(bare_plant(args.sim_time))
         res["fixed_trunk_rtf"].append(fixed_trunk(args.sim_time))
-        res["walking_rtf"].append(walking(min(args.sim_time, 4.0)))
-        res["walking_block_diagram_rtf"].append(walking(min(args.sim_time, 4.0), controller="block_diagram"))
+        w = min(args.sim_time, 4.0)
+        res["walking_rtf"].append(walking(w))
+        res["walking_block_diagram_rtf"].append(walking(w, controller=block) if block else res["walking_rtf"][-1])
         res["bare_walking_plant_rtf"].append(bare_walking_plant(1.0))
+        for c in extra:
+            by_solver[c]["walking_rtf"].append(walking(w, contact_solver=c))
+            if block:
+                by_solver[c].setdefault("walking_block_diagram_rtf", []).append(walking(w, contact_solver=c, controller=block))
+            by_solver[c]["bare_walking_plant_rtf"].append(bare_walking_plant(1.0, contact_solver=c))
     out = {k: max(v) for k, v in res.items()}
     out["median"] = {k: float(np.median(v)) for k, v in res.items()}
     out["fixed_trunk_over_bare_plant"] = out["fixed_trunk_rtf"] / out["bare_plant_rtf"]
     out["walking_over_bare_walking_plant"] = out["walking_rtf"] / out["bare_walking_plant_rtf"]
     out["walking_block_diagram_over_bare_walking_plant"] = out["walking_block_diagram_rtf"] / out["bare_walking_plant_rtf"]
-    out["contact_solver"] = "tamsi"
+    out["walking_paths"] = paths
+    out["drake_version"] = drake_version()
+    out["contact_solver"] = default_solver
+    out["contact_solvers_available"] = list(available_contact_solvers())
+    if extra:
+        out["by_contact_solver"] = {default_solver: {k: out[k] for k in (
+            "walking_rtf", "walking_block_diagram_rtf", "bare_walking_plant_rtf", "walking_over_bare_walking_plant")}}
+        for c, r in by_solver.items():
+            best = {k: max(v) for k, v in r.items()}
+            best.setdefault("walking_block_diagram_rtf", best["walking_rtf"])
+            best["walking_over_bare_walking_plant"] = best["walking_rtf"] / best["bare_walking_plant_rtf"]
+            out["by_contact_solver"][c] = {**best, "samples": r}
     out["samples"] = res
     out["sim_time_s"] = args.sim_time
     out["period_s"] = 1e-3

@@ -6,7 +6,14 @@ with 1 and then 2 workers, exactly as ``walker tune`` evaluates them (scenario �
 spawned worker → diagram built there → simulation → cost)::
 
     python benchmarks/tuning.py --out benchmarks/results/tuning.json
-    python benchmarks/tuning.py --objective walking --set duration_s=2 --candidates 8 --out …
+    python benchmarks/tuning.py --objective walking --out benchmarks/results/tuning_walking.json
+
+The walking objective (paper eq. 22–23) starts from ``--param-set`` (default: the default set
+of ``walker walk``) with 20-s walks (``duration_s=20``, the paper's; ``--set duration_s=…``
+changes it), one generation of the paper's population (16). Its JSON adds
+``paper_scale``: the wall hours a run of the paper's size (16 × 400 evaluations of 20-s walks,
+128,000 simulated s) would take on 2 cores (2 workers) at the measured rate, with the
+measured mix of falls (a fallen candidate stops early) and with every candidate walking 20 s.
 
 Pool start-up (process spawn, imports, numba caches) is timed separately and kept out of
 the rate: a tuning run starts its pool once. ``parallel_efficiency`` =
@@ -27,6 +34,32 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+
+#: the paper's CMA-ES run: population 16, 400 generations, 20-s walks (Ramadan et al. 2022, Methods)
+PAPER_POPULATION, PAPER_GENERATIONS, PAPER_WALK_S = 16, 400, 20.0
+
+
+def paper_scale(duration_s: float, two: dict, one: dict) -> dict:
+    """Wall hours of a paper-size run (16 × 400 walks of ``duration_s``) at the measured rates.
+
+    ``hours_2_cores``: at the 2-worker rate with the measured mix of falls (a fallen candidate
+    stops early, so this depends on how many fall); ``hours_2_cores_if_every_walk_is_full``: the
+    paper's 128,000 simulated s at the 2-worker rate of simulated seconds per wall second.
+    """
+    n = PAPER_POPULATION * PAPER_GENERATIONS
+
+    def sim_s(r):
+        return [ft if ft is not None else duration_s for ft in r["fall_times_s"]]
+
+    out = {"evaluations": n, "walk_s": duration_s, "simulated_s_if_every_walk_is_full": n * duration_s}
+    for tag, r in (("2_cores", two), ("1_core", one)):
+        sim_per_wall = float(np.sum(sim_s(r))) / r["wall_s"]  # simulated s per wall s, all workers together
+        out[f"hours_{tag}"] = n / r["evals_per_hour"]
+        out[f"hours_{tag}_if_every_walk_is_full"] = n * duration_s / sim_per_wall / 3600.0
+        out[f"simulated_s_per_wall_s_{tag}"] = sim_per_wall
+    out["fell_in_sample"] = f"{two['fell']} of {two['evaluations']}"
+    return out
 
 
 def candidates(objective, base, n: int, seed: int):
@@ -59,6 +92,8 @@ def measure(objective, scenarios, workers: int, timeout: float) -> dict:
             "evals_per_hour": 3600.0 * len(results) / wall,
             "mean_eval_wall_s": float(np.mean([r["wall_s"] for r in results])),
             "failures": sum(1 for r in results if r["error"]),
+            "fell": sum(1 for r in results if r["fell"]),
+            "fall_times_s": [r["fall_time_s"] for r in results],
             "costs": [r["cost"] for r in results]}
 
 
@@ -67,7 +102,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="benchmarks/results/tuning.json")
     ap.add_argument("--objective", default="reach", help="reach (1-s sinusoid, default), walking or quadratic")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a base-scenario field")
-    ap.add_argument("--candidates", type=int, default=24)
+    ap.add_argument("--candidates", type=int, default=None, help="default: 16 (the paper's population) for walking, else 24")
+    ap.add_argument("--param-set", default=None, help="walking: the parameter set the candidates start from "
+                                                     "(default: the default set of walker walk)")
     ap.add_argument("--repeats", type=int, default=2, help="measurements per worker count (best is reported)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--timeout", type=float, default=600.0)
@@ -77,7 +114,16 @@ def main(argv=None) -> int:
     from walker.model.scenario import load_scenario
 
     obj = get_objective(args.objective)
-    base = load_scenario(obj.schema, None, list(obj.default_overrides) + args.set)
+    overrides = list(obj.default_overrides)
+    if obj.name == "walking":
+        from walker.studies.walking import DEFAULT_PARAM_SET, load_params_file
+
+        overrides += [f"{k}={v}" for k, v in load_params_file(args.param_set or DEFAULT_PARAM_SET).items()]
+        overrides.append(f"duration_s={PAPER_WALK_S}")
+    overrides += args.set
+    if args.candidates is None:
+        args.candidates = PAPER_POPULATION if obj.name == "walking" else 24
+    base = load_scenario(obj.schema, None, overrides)
     space, scenarios = candidates(obj, base, args.candidates, args.seed)
     runs = {1: [], 2: []}
     for rep in range(args.repeats):  # alternate the order: 1, 2, 2, 1, …
@@ -90,7 +136,8 @@ def main(argv=None) -> int:
         "evals_per_hour_2_workers": two["evals_per_hour"],
         "parallel_efficiency": two["evals_per_hour"] / one["evals_per_hour"] / 2.0,
         "objective": obj.name,
-        "base_overrides": list(obj.default_overrides) + args.set,
+        "base_overrides": [o for o in overrides if not o.startswith("params.")],
+        "param_set": (args.param_set or "default") if obj.name == "walking" else None,
         "params": space.names,
         "candidates": args.candidates,
         "repeats": args.repeats,
@@ -100,11 +147,17 @@ def main(argv=None) -> int:
         "machine": {"python": platform.python_version(), "processor": platform.machine(), "cpu_count": os.cpu_count(),
                     "affinity": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None},
     }
+    if obj.name == "walking":
+        res["paper_scale"] = paper_scale(base.duration_s, two, one)
+        from walker.body.plant import drake_version
+
+        res["drake_version"] = drake_version()
+        res["contact_solver"] = base.contact_solver
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=2) + "\n")
-    print(json.dumps({k: res[k] for k in ("evals_per_hour_1_worker", "evals_per_hour_2_workers", "parallel_efficiency")},
-                     indent=2))
+    print(json.dumps({k: res[k] for k in ("evals_per_hour_1_worker", "evals_per_hour_2_workers", "parallel_efficiency",
+                                          "paper_scale") if k in res}, indent=2))
     return 0
 
 
