@@ -62,8 +62,12 @@ from .sdf_gen import CONTACT_POINTS, contact_properties, trunk_spatial_inertia, 
 #: TAMSI is deprecated in Drake 1.51 and removed in later releases: :func:`available_contact_solvers`
 #: says which ones the installed Drake has.
 CONTACT_SOLVERS = ("tamsi", "sap", "similar", "lagged")
-#: The default contact solver (chosen on 100-s walks on Drake 1.51.1 and 1.58.0; see the README).
-DEFAULT_CONTACT_SOLVER = "tamsi"
+#: The default contact solver: SAP, the one whose contact law is the spec's linear spring-damper
+#: (b = k tau, MODEL_SPEC §2.7; see :mod:`walker.sdf_gen`), present in every Drake walker supports.
+#: Chosen on walks of the default parameter set on Drake 1.51.1 and 1.58.0 (README, "Contact solver"):
+#: SAP and "similar" each walk 100 s on one version and fall after 50-70 s on the other, "lagged"
+#: falls on both; the tie goes to the spec's contact law.
+DEFAULT_CONTACT_SOLVER = "sap"
 
 
 def drake_version() -> str:

@@ -1,11 +1,12 @@
 duration_s: 100.0
 period_s: 0.001
-contact_solver: tamsi
+contact_solver: sap
 force_distribution: as_built
 muscle_substeps: 0
 state_estimate_start: as_built
 reflex_filters: as_built
 step_duration_s: 0.5
+double_support_s: 0.0
 initial_speed_m_s: 1.3
 steady_after_s: 4.0
 log_period_s: 0.001

@@ -17,6 +17,8 @@
 #      walked 60 s from 1.3 m/s; of the 5 with speed, cadence and stance fraction in the human range, 2 walked
 #      100 s from 1.3 and 60 s from 1.15 and from 1.45 m/s; this one is the faster (1.22 m/s) and also walks
 #      60 s with the SAP contact solver; asked for 200 s it walks to the edge of the 400-m ground (160.7 s).
+# (Tuned and screened with the TAMSI contact solver, the default then.) With SAP, the default since the move to
+# current Drake: 100 s on Drake 1.51.1, a fall at 51.6 s on 1.58.0 (README, "Contact solver").
 # Measured with this set: results/walking/drake-100s/summary.json.
 # Changed (authors' value -> this set):
 #   double_support_s  0.000000 ->  0.036668   (the trailing leg keeps its stance reflexes 36.7 ms after heel strike)
