@@ -271,6 +271,11 @@ def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> Walk
     logs = {name: lg.FindLog(ctx).data().T.copy() for name, lg in wd.loggers.items()}
     t = wd.loggers["plant_state"].FindLog(ctx).sample_times().copy()
     t_end = float(ctx.get_time())
+    if reason is not None:
+        # a stop inside a chunk also logs the state it stopped on (Drake publishes at the end of
+        # that step), a stop at a chunk's end does not: keep only the samples before the stop
+        keep = t < t_end - 1e-9
+        t, logs = t[keep], {name: v[keep] for name, v in logs.items()}
     stop_reason = last.get("edge")  # the walk ended without a fall
     fell = reason is not None and stop_reason is None
     p_last = last["p"] if fell else wd.body.trunk_position(wd.plant.GetMyContextFromRoot(ctx))
