@@ -73,7 +73,8 @@ def advance_monitored(simulator, t_end: float, check=None, progress=None, chunk:
             reason = check(root_context)
             if reason:
                 stop["reason"] = reason
-                return EventStatus.ReachedTermination(None, reason)
+                # the system argument: Drake 1.58 accepts only a System here (1.51 also took None)
+                return EventStatus.ReachedTermination(simulator.get_system(), reason)
             return EventStatus.Succeeded()
 
         simulator.set_monitor(monitor)
