@@ -1,6 +1,6 @@
 duration_s: 8.0
 period_s: 0.001
-contact_solver: tamsi
+contact_solver: sap
 controller: fused
 force_distribution: as_built
 muscle_substeps: 0

@@ -1,6 +1,7 @@
 duration_s: 100.0
 period_s: 0.001
 contact_solver: sap
+controller: fused
 force_distribution: as_built
 muscle_substeps: 0
 state_estimate_start: as_built
@@ -11,6 +12,7 @@ initial_speed_m_s: 1.3
 steady_after_s: 4.0
 log_period_s: 0.001
 replay_fps: 50.0
+human_reference: fukuchi2018
 params:
   S0_HFL: 0.000466988281946
   S0_GLU: 0.00466883690863
