@@ -357,6 +357,17 @@ def test_cli_errors_name_the_parameter_and_the_allowed_range(tmp_path, capsys, a
     assert not (tmp_path / "o").exists()
 
 
+def test_cli_resume_without_a_run_and_an_unusable_out_are_clear_errors(tmp_path, capsys):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert cli.main(["tune", "--objective", "quadratic", "--out", str(empty), "--workers", "0", "--resume"]) == 2
+    assert "--resume: " in capsys.readouterr().err and not any(empty.iterdir())
+    (tmp_path / "file").write_text("not a folder")
+    assert cli.main(["tune", "--objective", "quadratic", "--out", str(tmp_path / "file" / "run"), "--workers", "0"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("walker tune: error: --out ") and "is not a folder" in err, err
+
+
 def test_cli_list_and_dask_error_without_scheduler(tmp_path, capsys, monkeypatch):
     pytest.importorskip("distributed")
     monkeypatch.setattr("walker.tuning.run.DASK_CONNECT_TIMEOUT_S", 0.5)

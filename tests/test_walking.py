@@ -206,6 +206,14 @@ def test_walk_cli_writes_summary_and_gait_cycle(tmp_path):
     assert head[5] == "endheader" and head[6].startswith("time\thip_flexion_l")
 
 
+def test_walk_cli_unusable_out_is_a_clear_error(tmp_path, capsys):
+    from walker.cli import main
+
+    (tmp_path / "file").write_text("not a folder")
+    assert main(["walk", "--duration", "0.01", "--no-replay", "--out", str(tmp_path / "file" / "run")]) == 2
+    assert capsys.readouterr().err.startswith("walker walk: --out ")
+
+
 def test_a_walk_that_reaches_the_end_of_the_ground_stops_without_a_fall(monkeypatch):
     """The spec's ground (``ground = brick``) is a 400-m brick: a long walk ends at its edge, which
     is not a fall (a 200-s walk at 1.22 m/s would otherwise "fall" off it at 162 s). Shrunk to

@@ -20,6 +20,17 @@ import sys
 from pathlib import Path
 
 
+def _out_dir(command: str, path: str) -> Path | None:
+    """The output folder, created; None (after saying why) if it cannot be."""
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        print(f"walker {command}: --out {out}: cannot create or use it ({e.strerror or e})", file=sys.stderr)
+        return None
+    return out
+
+
 def _reach(args) -> int:
     from .model.scenario import ScenarioError, load_scenario
     from .studies.reaching import ReachScenario, run_study
@@ -30,7 +41,9 @@ def _reach(args) -> int:
     except (ScenarioError, ValueError) as e:
         print(f"walker reach: invalid scenario: {e}", file=sys.stderr)
         return 2
-    out = Path(args.out or f"runs/reach-{args.study}")
+    out = _out_dir("reach", args.out or f"runs/reach-{args.study}")
+    if out is None:
+        return 2
     summary = run_study(scn, out, replay=not args.no_replay)
     print(json.dumps({k: summary[k] for k in ("study", "status", "reason", "metrics", "paper") if k in summary}, indent=2))
     print(f"wrote {out}/", file=sys.stderr)
@@ -52,7 +65,9 @@ def _walk(args) -> int:
     except (ScenarioError, ValueError, OSError) as e:
         print(f"walker walk: invalid scenario: {e}", file=sys.stderr)
         return 2
-    out = Path(args.out or "runs/walk")
+    out = _out_dir("walk", args.out or "runs/walk")
+    if out is None:
+        return 2
     s = run_walk(scn, out, replay=not args.no_replay)
     keys = ("fell", "fall_time_s", "fall_reason", "stop_reason", "duration_s", "distance_m", "speed_m_s", "cadence_steps_per_min",
             "step_length_m", "step_width_m", "stance_fraction", "double_support_fraction", "n_steps", "joint_rmse_normalized", "human_reference",

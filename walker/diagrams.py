@@ -397,7 +397,7 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
         body sensors, FSM ─► BalanceControl ─► swing-leg targets ─► MinimumJerkPlanner
         world sensors ─► InverseDynamics.base_state (trunk pose and velocity)
         muscle F, l_ce, body sensors ─► DelayedStanceReflexes (left, right: delays + law)
-        StanceReflexes, StretchReflex, left_stance ─► LegSelector ─► MuscleBank
+        DelayedStanceReflexes, StretchReflex, left_stance, trailing_stance ─► LegSelector ─► MuscleBank
 
     ``period``: plant and block period [s]; the stance-reflex delays are exact for the held
     signals of this period (:func:`walker.spinal.stance_reflexes.stance_delay_steps`).

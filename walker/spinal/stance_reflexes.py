@@ -167,9 +167,10 @@ class StanceReflexes(LeafSystem):
         S_{st,X} = \mathrm{clip}\Big(S_0 + \sum_{M1..M5} + \text{coronal},\;0.01,\;1\Big)
 
     (the laws, gains and delays are listed in :func:`stance_modules`). Stateless, direct
-    feedthrough from every input. The inputs are the ALREADY-DELAYED signals of §4.1 (the
-    transport delays are separate C++ blocks, see :func:`add_stance_reflexes`), in the
-    reflex variables of §4.1 -- the signs are applied upstream:
+    feedthrough from every input. The inputs are the ALREADY-DELAYED signals of §4.1, in the
+    reflex variables of §4.1 -- the signs are applied upstream (the walking diagram uses
+    :class:`DelayedStanceReflexes` instead, which holds the delays as a ring buffer in its
+    discrete state and evaluates the same law; this block is for analysing the law alone):
 
     ========================================  ====  =================================================
     port                                      size  content

@@ -37,6 +37,7 @@ from dataclasses import field as dc_field
 
 import numpy as np
 
+from ..model.params import PARAM_GROUPS
 from ..model.scenario import field
 from ..studies.gait_analysis import mean_stride
 from ..studies.human_reference import DEFAULT_REFERENCE, REFERENCES, human_reference
@@ -366,25 +367,10 @@ class WalkingCost:
 #: z-score given to a cadence or stance fraction that could not be measured (too few steps)
 GAIT_MISSING_Z = 10.0
 
-#: fallback groups of the walking objective (dotted prefixes of WalkScenario fields), used
-#: when ``walker.studies.walking`` defines neither ``TUNING_GROUPS`` nor ``PARAM_GROUPS``
-WALK_GROUPS = {"stance_reflexes": ("stance",), "balance": ("balance",), "targets": ("targets",)}
-
-
-def walking_groups(walking) -> dict:
-    """Groups of the walking objective from the module ``walking``.
-
-    ``WalkScenario.TUNING_GROUPS`` or module ``TUNING_GROUPS``: ``{group: (dotted path, ...)}``;
-    else module ``PARAM_GROUPS``: ``{group: [field of WalkScenario.params, ...]}`` (prefixed
-    ``params.``); else :data:`WALK_GROUPS`.
-    """
-    groups = getattr(walking.WalkScenario, "TUNING_GROUPS", None) or getattr(walking, "TUNING_GROUPS", None)
-    if groups:
-        return {k: tuple(v) for k, v in groups.items()}
-    pg = getattr(walking, "PARAM_GROUPS", None)
-    if pg:
-        return {k: tuple(f"params.{n}" for n in v) for k, v in pg.items()}
-    return dict(WALK_GROUPS)
+def walking_groups() -> dict:
+    """Groups of the walking objective: :data:`walker.model.params.PARAM_GROUPS` as dotted paths of
+    ``WalkScenario`` (``{"basis": ("params.S0_HFL", ...), ...}``)."""
+    return {g: tuple(f"params.{n}" for n in names) for g, names in PARAM_GROUPS.items()}
 
 
 class WalkingObjective(Objective):
@@ -395,7 +381,7 @@ class WalkingObjective(Objective):
     * ``WalkScenario`` -- a typed scenario dataclass (:mod:`walker.model.scenario` ``field``\\ s with
       ``range``) that round-trips through ``dump_scenario``/``load_scenario`` (candidates travel
       to the workers as YAML text); the groups ``--params`` accepts come from
-      :func:`walking_groups` (``PARAM_GROUPS`` of the module: basis, stance_reflexes, …);
+      :func:`walking_groups` (:data:`walker.model.params.PARAM_GROUPS`: basis, stance_reflexes, …);
     * ``simulate_walk(scenario) -> WalkResult`` (:class:`walker.studies.walking.WalkResult`): the
       cost reads ``fell``, ``fall_time_s``, ``distance_m`` (x_fall if fallen) and
       ``markers_at_left_heel_strikes`` ((k, 7, 3): [Ball_R, ankle_R, hip_R, trunk COM, hip_L,
@@ -418,7 +404,7 @@ class WalkingObjective(Objective):
 
     @property
     def groups(self):
-        return walking_groups(_walking_module())
+        return walking_groups()
 
     @property
     def default_params(self):

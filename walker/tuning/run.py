@@ -953,9 +953,13 @@ def tune(out_dir, objective="walking", *, scenario=None, overrides=(), params=No
     out = Path(out_dir)
     setup, generations = _resolve_run(out, resume, objective, scenario, overrides, params, bounds, cost, generations,
                                       popsize, sigma, seed)
+    _check_writable(out)  # an unusable --out is a settings error, found before any worker starts
     backend = make_backend(workers, scheduler, timeout or None, grace_s)  # before any file: a bad scheduler leaves nothing
     try:
-        out.mkdir(parents=True, exist_ok=True)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise TuningError(f"--out {out}: cannot create it ({e.strerror or e})") from e
         settings = {**setup.to_json(), "generations": generations}
         _atomic_write_text(out / "run.json", json.dumps(settings, indent=2) + "\n")
         run = _Run(out, setup, backend, log, on_evaluation)
@@ -970,11 +974,24 @@ def tune(out_dir, objective="walking", *, scenario=None, overrides=(), params=No
     return run.finish(plot)
 
 
+def _check_writable(out: Path) -> None:
+    """TuningError unless ``out`` is (or can be created as) a writable folder; creates nothing."""
+    p = out
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    if not p.is_dir():
+        raise TuningError(f"--out {out}: {p} is not a folder")
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise TuningError(f"--out {out}: {p} is not writable")
+
+
 def _resolve_run(out: Path, resume, objective, scenario, overrides, params, bounds, cost, generations, popsize, sigma,
                  seed):
     """The run's settings: from the arguments, or on resume from ``run.json`` (given ones must agree)."""
     run_file = out / "run.json"
     stored = json.loads(run_file.read_text()) if run_file.exists() else None
+    if stored is None and resume:
+        raise TuningError(f"--resume: {out} holds no tuning run (no {run_file.name}); start one without --resume")
     if stored is None:
         setup = _setup(objective if objective is not None else "walking", scenario, overrides, params, bounds, cost,
                        popsize, sigma, seed)
