@@ -1,4 +1,5 @@
 """CMA-ES tuning: the paper's cost, the parameter space, checkpoint/resume, faults, Dask, CLI."""
+import json
 import os
 import signal
 import subprocess
@@ -378,3 +379,21 @@ def test_cli_list_and_dask_error_without_scheduler(tmp_path, capsys, monkeypatch
                    "--generations", "1"])
     assert rc == 2 and "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in capsys.readouterr().err
     assert not (tmp_path / "d").exists()
+
+
+def test_screen_walks_the_candidates_below_the_bound(tmp_path, capsys):
+    """walker.tuning.screen (results/tuning/robustness_screen.csv): only evaluations with 0 <= cost < bound
+    are walked (a fall costs 2c0 - x_fall; the negative cost of the old x_fall bug is no gait)."""
+    from walker.tuning import screen
+
+    run = tmp_path / "run-a"
+    run.mkdir()
+    recs = [{"generation": 1, "index": 0, "cost": 1050.0, "params": {"params.theta0": -0.14}},
+            {"generation": 1, "index": 1, "cost": 1995.0, "params": {"params.theta0": -0.10}},
+            {"generation": 2, "index": 0, "cost": -2.3e30, "params": {"params.theta0": -0.12}}]
+    (run / "evaluations.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+    assert screen.candidates([run], 1100.0) == [("run-a", 1, 0, {"params.theta0": -0.14})]
+    assert screen.candidates([run], 2000.0, only=["run-a:1:1"]) == [("run-a", 1, 1, {"params.theta0": -0.10})]
+    assert screen.main(["--runs", str(run), "--duration", "0.1", "--workers", "1"]) == 0
+    lines = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    assert len(lines) == 1 and lines[0]["run"] == "run-a" and lines[0]["fell"] is False and lines[0]["t"] == 0.1
