@@ -1,7 +1,7 @@
 """Tuning throughput: evaluations per hour with 1 and 2 local worker processes.
 
 The same candidates (one CMA-ES generation of ``--candidates`` points drawn with a fixed
-seed around the base scenario) are evaluated by :class:`walker.tuning.run.ProcessBackend`
+seed around the base scenario) are evaluated by :class:`walker.tuning.backends.ProcessBackend`
 with 1 and then 2 workers, exactly as ``walker tune`` evaluates them (scenario → YAML →
 spawned worker → diagram built there → simulation → cost)::
 
@@ -74,7 +74,7 @@ def candidates(objective, base, n: int, seed: int):
 
 
 def measure(objective, scenarios, workers: int, timeout: float) -> dict:
-    from walker.tuning.run import ProcessBackend, Task
+    from walker.tuning.backends import ProcessBackend, Task
 
     backend = ProcessBackend(workers, timeout=timeout)
     t0 = time.perf_counter()

@@ -371,7 +371,7 @@ def test_cli_resume_without_a_run_and_an_unusable_out_are_clear_errors(tmp_path,
 
 def test_cli_list_and_dask_error_without_scheduler(tmp_path, capsys, monkeypatch):
     pytest.importorskip("distributed")
-    monkeypatch.setattr("walker.tuning.run.DASK_CONNECT_TIMEOUT_S", 0.5)
+    monkeypatch.setattr("walker.tuning.backends.DASK_CONNECT_TIMEOUT_S", 0.5)
     assert cli.main(["tune", "--objective", "quadratic", "--list"]) == 0
     out = capsys.readouterr().out
     assert "x.a" in out and "[-5, 5]" in out and "groups:" in out

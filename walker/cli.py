@@ -167,7 +167,7 @@ def main(argv=None) -> int:
     s.add_argument("--out", help="folder of the PNGs (default: the run folder)")
     s.add_argument("--size", default="1280x720", help="window size WIDTHxHEIGHT in pixels (default 1280x720)")
     s.set_defaults(func=_replay_shot)
-    from .tuning.run import add_parser as add_tune_parser  # CMA-ES tuning: walker/tuning/
+    from .tuning.cli import add_parser as add_tune_parser  # CMA-ES tuning: walker/tuning/
 
     add_tune_parser(sub)
     p = sub.add_parser(
