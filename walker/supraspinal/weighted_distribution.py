@@ -23,52 +23,26 @@ per-study list of excluded muscles.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 from pydrake.systems.framework import LeafSystem
 
 from ..model.params import N_JOINTS, N_JOINTS_LEG, N_MUSCLES, N_MUSCLES_LEG, muscle_constants
-from .internal_model import FL_FV_FLOOR, _chol4_solve
+from .internal_model import FL_FV_FLOOR, distribute_forces
 
 _F_MAX = np.asarray(muscle_constants().F_max, float)
 #: smallest relative weight (a capacity ratio of 1e-3)
 WEIGHT_FLOOR = 1e-6
 
 
-@njit(cache=True)
 def distribute_forces_weighted(tau8, R, w, iterations):
     """Iterative positive pseudo-inverse with weights ``w`` (22): ``P_W = W Rᵀ (R W Rᵀ)⁻¹``.
 
-    ``w = 1`` reproduces :func:`walker.supraspinal.internal_model.distribute_forces`.
+    The as-built kernel :func:`walker.supraspinal.internal_model.distribute_forces` on the
+    scaled matrix ``R' = R W^½`` (so ``R' R'ᵀ = R W Rᵀ``), scaled back by ``W^½``: each
+    application's ``W^½ P' = P_W`` and ``R' min(F', 0) = R min(W^½ F', 0)``, so the iteration is the
+    weighted one. ``w = 1`` is the as-built distribution exactly.
     """
-    nj, nm = N_JOINTS_LEG, N_MUSCLES_LEG
-    if not np.all(np.isfinite(tau8)):
-        return np.full(2 * nm, np.nan)
-    F = np.zeros(2 * nm)
-    M = np.empty((nj, nj))
-    for leg in range(2):
-        r0, c0 = leg * nj, leg * nm
-        for i in range(nj):
-            for j in range(nj):
-                s = 0.0
-                for k in range(nm):
-                    s += R[r0 + i, c0 + k] * w[c0 + k] * R[r0 + j, c0 + k]
-                M[i, j] = s
-        rhs = tau8[r0 : r0 + nj].copy()
-        for _ in range(iterations):
-            y = _chol4_solve(M, rhs)
-            for i in range(nj):
-                rhs[i] = 0.0
-            for k in range(nm):
-                fk = 0.0
-                for i in range(nj):
-                    fk += R[r0 + i, c0 + k] * y[i]
-                fk *= w[c0 + k]
-                if fk > 0.0:
-                    F[c0 + k] += fk
-                else:
-                    for i in range(nj):
-                        rhs[i] += R[r0 + i, c0 + k] * fk
-    return F
+    s = np.sqrt(np.asarray(w, float))
+    return s * distribute_forces(tau8, np.asarray(R, float) * s, iterations)
 
 
 def capacity_weights(f_l, f_v) -> np.ndarray:
