@@ -59,6 +59,24 @@ def push_direction(direction: str, heading_xy, stance_leg: str) -> np.ndarray:
     return table[direction]
 
 
+#: the angle [deg] of each named direction in :func:`push_direction_angle`'s convention
+DIRECTION_ANGLE_DEG = {"forward": 0.0, "lateral": 90.0, "backward": 180.0, "medial": 270.0}
+
+
+def push_direction_angle(angle_deg: float, heading_xy, stance_leg: str) -> np.ndarray:
+    """Unit horizontal push direction at ``angle_deg`` from the heading, turning toward the stance
+    leg's side (Drake world axes):
+
+    .. math::  u = \\cos\\alpha\\, \\hat h + \\sin\\alpha\\, \\hat s
+
+    with ĥ the forward and ŝ the lateral (stance-side) unit vector of :func:`push_direction`, so
+    0° = forward, 90° = lateral, 180° = backward, 270° = medial (:data:`DIRECTION_ANGLE_DEG`).
+    """
+    a = np.deg2rad(float(angle_deg))
+    return np.cos(a) * push_direction("forward", heading_xy, stance_leg) + np.sin(a) * push_direction(
+        "lateral", heading_xy, stance_leg)
+
+
 class PushPulse(LeafSystem):
     """A rectangular force pulse at a body's origin (see the module docstring).
 

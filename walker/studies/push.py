@@ -51,7 +51,7 @@ from pathlib import Path
 import numpy as np
 
 from ..body.kinematics import FOOT_ROWS, chain_kinematics
-from ..body.perturbation import DIRECTIONS, push_direction
+from ..body.perturbation import DIRECTIONS, push_direction, push_direction_angle
 from ..body.plant import FOOT_COM, failure_reason, world_to_model
 from ..model.params import LEGS
 from ..model.scenario import ScenarioError, dump_scenario, field, load_scenario
@@ -239,6 +239,24 @@ class PushTrials:
         self._chain, self._q_index = self.wd.body.chain_constants(), np.asarray(self.wd.body.q_joint_index)
 
     # -- walk-up
+    def walk(self):
+        """Walk the first ``walk_in_s`` as :func:`walker.studies.walking.simulate_walk` would (stop
+        conditions after every step) and return its :class:`~walker.studies.walking.WalkResult`; the
+        onsets then follow from where it ended. Only before the first onset. A fall makes every
+        onset raise RuntimeError."""
+        import dataclasses
+
+        from .walking import walk_simulator
+
+        if self.onsets or self.ctx.get_time() > 0.0:
+            raise RuntimeError("PushTrials.walk: only once, before the first onset")
+        wall0 = _time.perf_counter()
+        res = walk_simulator(dataclasses.replace(self.scn.walk, duration_s=self.scn.walk_in_s), self.wd, self.sim)
+        if res.fell:
+            self.walk_up_error = f"the walk-up fell at t = {res.fall_time_s:.2f} s before the onsets: {res.fall_reason}"
+        self.walk_up_wall_s += _time.perf_counter() - wall0
+        return res
+
     def _flags(self):
         return self.contact.flags(self.wd.plant.GetPositionsAndVelocities(self.pc)) > 0.5
 
@@ -343,17 +361,27 @@ class PushTrials:
             raise RuntimeError(f"the walk-up fell at t = {self.ctx.get_time():.2f} s before the onsets: {reason}")
 
     # -- trials
-    def trial(self, k: int, direction: str, force_N: float, trace: bool = True) -> dict:
-        """One push at onset ``k``: restore the onset's context, pulse, run to ``survive_s`` after the pulse."""
+    def trial(self, k: int, direction, force_N: float, trace: bool = True, delay_s: float = 0.0) -> dict:
+        """One push at onset ``k``: restore the onset's context, pulse, run to ``survive_s`` after the pulse.
+
+        ``direction``: a name of :data:`~walker.body.perturbation.DIRECTIONS` or an angle [deg] from
+        the heading toward the stance side (:func:`~walker.body.perturbation.push_direction_angle`).
+        ``delay_s``: the pulse starts this long after the onset's heel strike (the paper's 0 by
+        default; the tuner's random onset phase)."""
         on = self.onset(k)
         scn = self.scn
+        if not 0.0 <= delay_s <= 60.0:
+            raise ValueError(f"delay_s = {delay_s!r} is out of range: allowed [0, 60] s")
         wall0 = _time.perf_counter()
         self.ctx.SetTimeStateAndParametersFrom(on.context)
-        u = push_direction(direction, on.heading_W, on.leg)
-        self.wd.push.set_pulse(self.push_ctx, on.time_s, scn.pulse_s, force_N * u)
+        if isinstance(direction, str):
+            u = push_direction(direction, on.heading_W, on.leg)
+        else:
+            u = push_direction_angle(float(direction), on.heading_W, on.leg)
+        self.wd.push.set_pulse(self.push_ctx, on.time_s + delay_s, scn.pulse_s, force_N * u)
         self.sim.Initialize()
         self._clear_logs()
-        t_end = on.time_s + scn.pulse_s + scn.survive_s
+        t_end = on.time_s + delay_s + scn.pulse_s + scn.survive_s
         reason = advance_monitored(self.sim, t_end, self._stop_check)
         t_stop = float(self.ctx.get_time())
         lg = self.wd.loggers
@@ -369,7 +397,8 @@ class PushTrials:
             after = step_measures(on.records[-2:] + recs)
         rec = steps_to_recover(after, on.band, scn.recovery_hold_steps) if survived else None
         out = {
-            "onset": k + 1, "onset_leg": on.leg, "onset_time_s": on.time_s, "direction": direction, "force_N": float(force_N),
+            "onset": k + 1, "onset_leg": on.leg, "onset_time_s": on.time_s, "direction": direction, "delay_s": float(delay_s),
+            "force_N": float(force_N),
             "impulse_N_s": float(force_N * scn.pulse_s), "survived": survived,
             "fall_after_onset_s": None if survived else t_stop - on.time_s, "fall_reason": reason,
             "steps_after_onset": len(after), "steps_to_recover": rec, "wall_s": _time.perf_counter() - wall0,

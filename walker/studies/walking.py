@@ -239,6 +239,12 @@ def simulate_walk(scn: WalkScenario, progress=None, chunk: float = 0.05) -> Walk
     propagates. ``progress(t, t_end)`` is called every ``chunk`` seconds.
     """
     wd, sim = make_simulator(scn)
+    return walk_simulator(scn, wd, sim, progress, chunk)
+
+
+def walk_simulator(scn: WalkScenario, wd, sim, progress=None, chunk: float = 0.05) -> WalkResult:
+    """:func:`simulate_walk` on a diagram and simulator made by :func:`make_simulator` (``scn``'s, at
+    t = 0; e.g. one with a push source that keeps walking afterwards, :class:`walker.studies.push.PushTrials`)."""
     ctx = sim.get_mutable_context()
     p0 = wd.body.trunk_position(wd.plant.GetMyContextFromRoot(ctx))
     last = {"p": p0}
