@@ -91,10 +91,12 @@ def _prepare(objective: Objective) -> None:
         _PREPARED.add(key)
 
 
-def evaluate_task(objective: Objective, scenario, timeout=None) -> dict:
+def evaluate_task(objective: Objective, scenario, timeout=None, generation=None) -> dict:
     """Evaluate one candidate (in a worker): never raises for the objective's faults.
 
     ``scenario``: YAML text of ``objective.schema`` (loaded and checked here) or an instance.
+    ``generation``: the candidate's generation, passed to ``objective.evaluate_at`` (per-generation
+    draws of the cost, e.g. the push trials); None calls ``objective.evaluate``.
     Returns ``{cost, fell, fall_time_s, info, error, wall_s, pid}``; a failure has
     ``cost = objective.fail_cost`` and the error (traceback) in ``error``.
     """
@@ -106,7 +108,7 @@ def evaluate_task(objective: Objective, scenario, timeout=None) -> dict:
                 scenario = load_scenario(objective.schema, scenario)
             else:
                 validate(scenario)
-            r = objective.evaluate(scenario)
+            r = objective.evaluate(scenario) if generation is None else objective.evaluate_at(scenario, generation)
             if not isinstance(r, EvalResult):
                 raise TypeError(f"{type(objective).__name__}.evaluate returned {type(r).__name__}, not EvalResult")
             cost = float(r.cost)
@@ -143,7 +145,7 @@ class SerialBackend:
 
     def run(self, objective: Objective, tasks, on_result: OnResult) -> None:
         for t in tasks:
-            on_result(t, evaluate_task(objective, t.scenario, self.timeout))
+            on_result(t, evaluate_task(objective, t.scenario, self.timeout, t.generation))
 
     def close(self) -> None:
         pass
@@ -218,7 +220,7 @@ class ProcessBackend:
 
         def submit(queue: deque):
             t = queue[0]
-            inflight[self._ex.submit(evaluate_task, objective, t.scenario, self.timeout)] = (t, time.monotonic())
+            inflight[self._ex.submit(evaluate_task, objective, t.scenario, self.timeout, t.generation)] = (t, time.monotonic())
             queue.popleft()
             return t
 
@@ -324,7 +326,7 @@ class DaskBackend:
 
     def _submit(self, objective, t: Task):
         key = f"walker-tune-{self._token}-g{t.generation}-i{t.index}-{time.monotonic_ns()}"
-        return self.client.submit(evaluate_task, objective, t.scenario, self.timeout, key=key, pure=False)
+        return self.client.submit(evaluate_task, objective, t.scenario, self.timeout, t.generation, key=key, pure=False)
 
     def run(self, objective: Objective, tasks, on_result: OnResult) -> None:
         futs = {self._submit(objective, t): t for t in tasks}

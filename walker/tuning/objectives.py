@@ -38,10 +38,18 @@ from dataclasses import field as dc_field
 import numpy as np
 
 from ..model.params import PARAM_GROUPS
-from ..model.scenario import field
+from ..model.scenario import ScenarioError, field
 from ..studies.gait_analysis import mean_stride
 from ..studies.human_reference import DEFAULT_REFERENCE, REFERENCES, human_reference
 
+#: contact solvers a walking candidate can be evaluated with (walker.body.plant.CONTACT_SOLVERS; not
+#: imported from there: this module must import without Drake)
+CONTACT_SOLVERS = ("tamsi", "sap", "similar", "lagged")
+#: the paper's push thresholds [N] (walker.studies.push.PAPER_N) and the named directions' angles
+#: (walker.body.perturbation.DIRECTION_ANGLE_DEG), repeated here for the same reason
+PAPER_PUSH_N = {"lateral": 340.0, "medial": 305.0, "forward": 165.0, "backward": 130.0}
+PUSH_DIRECTIONS = ("forward", "backward", "medial", "lateral")
+DIRECTION_ANGLE_DEG = {"forward": 0.0, "lateral": 90.0, "backward": 180.0, "medial": 270.0}
 #: paper eq. 22 normalisation constant c₀
 C0 = 1e3
 #: the cost of any failed evaluation: a fall after 0 m
@@ -175,6 +183,11 @@ class Objective:
 
     def evaluate(self, scenario) -> EvalResult:
         raise NotImplementedError
+
+    def evaluate_at(self, scenario, generation: int) -> EvalResult:
+        """``evaluate`` for a candidate of ``generation`` (what the workers call): an objective whose
+        cost has per-generation randomness (common random numbers) overrides this."""
+        return self.evaluate(scenario)
 
     def __repr__(self):
         return f"{type(self).__name__}({self.config!r})"
@@ -341,7 +354,23 @@ class WalkingCost:
     * gait: ``z_cadence² + z_stance²``, the squared distances of the steady-state cadence and
       stance fraction from the human means in human SDs (``HUMAN`` of
       ``walker.studies.walking``: 114.7 ± 5.6 steps/min, 0.603 ± 0.011); a gait too short to
-      measure counts as :data:`GAIT_MISSING_Z` SDs off in both.
+      measure counts as :data:`GAIT_MISSING_Z` SDs off in both;
+    * pushes (``push_trials`` > 0, :func:`push_term`): after the walk, ``push_trials`` trunk pushes
+      of ``push_pulse_s`` from clones of the walk's context (:func:`run_push_trials`: the walk of
+      the base cost is the walk-up), each at a random onset phase (one of ``push_onsets``
+      consecutive heel strikes after the walk's ``duration_s``, plus a delay uniform in
+      [0, ``push_delay_max_s``]), a random direction
+      (``push_directions``) and a random force (:func:`push_draws`); the term is
+      ``push_weight · (n_fell / n + push_shortfall_weight · mean_i (1 − t_up,i / T))`` with
+      T = ``push_pulse_s + push_survive_s`` and t_up,i the time trial i stayed up after its pulse
+      began (T if it survived): the fall fraction ranks candidates, the shortfall gives CMA-ES a
+      slope between "falls at once" and "falls late". The draws depend on ``push_seed`` and the
+      generation only (common random numbers: every candidate of a generation meets the same
+      pushes; the next generation meets new ones). Keep ``push_weight · (1 +
+      push_shortfall_weight) < c0`` so that every unperturbed fall still costs more than any gait.
+      A walk that falls before the pushes skips them (its cost is the fall's);
+    * solver variants (``contact_solvers``): the whole cost (walk and pushes) with each contact
+      solver, averaged like the starts (every start × every solver).
     """
 
     c0: float = field(C0, range=(1.0, 1e6), doc="paper eq. 22 normalisation constant")
@@ -362,10 +391,139 @@ class WalkingCost:
     start_speeds_m_s: list[float] = field([], range=(0.0, 2.5),
                                           doc="walk each candidate from each of these initial speeds (initial_speed_m_s) "
                                               "and average the costs; empty = the scenario's own start")
+    contact_solvers: list[str] = field([], choices=CONTACT_SOLVERS,
+                                       doc="evaluate each candidate with each of these contact solvers (contact_solver) "
+                                           "and average the costs (with every start); empty = the scenario's own solver")
+    push_trials: int = field(0, range=(0, 100), doc="push trials per walk (0 = no push term)")
+    push_weight: float = field(100.0, range=(0.0, 1e5), doc="weight of (fall fraction + shortfall term) of the pushes")
+    push_shortfall_weight: float = field(1.0, range=(0.0, 100.0),
+                                         doc="weight of the mean survival-time shortfall 1 - t_up/T inside the push term")
+    push_directions: list[str] = field(list(PUSH_DIRECTIONS), choices=PUSH_DIRECTIONS + ("angle",),
+                                       doc="the trials cycle through these (order shuffled per generation); 'angle' = a "
+                                           "uniform random horizontal angle (force band from the paper's forces by "
+                                           "push_force_of_angle)")
+    push_force_fraction: list[float] = field([0.5, 1.0], range=(0.0, 5.0),
+                                             doc="[lo, hi]: force uniform in lo..hi times the paper's force of the direction "
+                                                 "(340 lateral, 305 medial, 165 forward, 130 backward N)")
+    push_force_N: list[float] = field([], range=(0.0, 5000.0),
+                                      doc="[lo, hi] [N]: force uniform in this band whatever the direction (replaces "
+                                          "push_force_fraction when given)")
+    push_pulse_s: float = field(0.2, range=(0.01, 2.0), doc="pulse duration (paper 0.2 s)")
+    push_survive_s: float = field(3.0, range=(0.2, 60.0), doc="a trial survives when the model is up this long after the pulse")
+    push_onsets: int = field(2, range=(1, 20), doc="consecutive heel strikes (alternating legs) the onsets are drawn from")
+    push_delay_max_s: float = field(0.5, range=(0.0, 5.0),
+                                    doc="the pulse starts a uniform random delay in [0, this] after the onset heel strike "
+                                        "(0.5 s: about one step, so every phase of the step is pushed)")
+    push_seed: int = field(0, range=(0, 2**31 - 1), doc="seed of the push draws (with the generation number)")
+
+    def check(self):
+        for name in ("push_force_fraction", "push_force_N"):
+            band = getattr(self, name)
+            if band and (len(band) != 2 or band[0] > band[1]):
+                raise ScenarioError(f"{name} = {band}: give [lo, hi] with lo <= hi")
+        if not self.push_force_N and not self.push_force_fraction and self.push_trials:
+            raise ScenarioError("push_force_fraction or push_force_N: give a force band for the push trials")
+        if self.push_trials and self.push_weight * (1.0 + self.push_shortfall_weight) >= self.c0:
+            raise ScenarioError(f"push_weight = {self.push_weight} with push_shortfall_weight = {self.push_shortfall_weight}: "
+                                f"push_weight * (1 + push_shortfall_weight) must stay below c0 = {self.c0} (a pushed fall "
+                                f"must not cost more than an unperturbed one)")
+        if not self.push_directions:
+            raise ScenarioError("push_directions: give at least one of " + ", ".join(PUSH_DIRECTIONS + ("angle",)))
 
 
 #: z-score given to a cadence or stance fraction that could not be measured (too few steps)
 GAIT_MISSING_Z = 10.0
+
+
+# ------------------------------------------------------------------ push trials (robustness)
+def push_force_of_angle(angle_deg: float, paper=PAPER_PUSH_N) -> float:
+    """The paper's threshold [N] interpolated to a horizontal angle (0° forward, 90° lateral,
+    180° backward, 270° medial; :func:`walker.body.perturbation.push_direction_angle`): the ellipse
+    through the two named thresholds of the angle's quadrant,
+
+    .. math::  F(\\alpha) = \\left[(\\cos\\alpha / F_{fb})^2 + (\\sin\\alpha / F_{lm})^2\\right]^{-1/2}
+
+    (F_fb forward if cos α ≥ 0 else backward, F_lm lateral if sin α ≥ 0 else medial)."""
+    a = math.radians(float(angle_deg))
+    c, s = math.cos(a), math.sin(a)
+    ffb = paper["forward"] if c >= 0 else paper["backward"]
+    flm = paper["lateral"] if s >= 0 else paper["medial"]
+    return float(1.0 / math.sqrt((c / ffb) ** 2 + (s / flm) ** 2))
+
+
+def push_draws(config: WalkingCost, generation: int) -> list[dict]:
+    """The ``push_trials`` pushes of one generation: ``[{onset, delay_s, direction, angle_deg, force_N}]``.
+
+    Drawn from ``numpy.random.default_rng(SeedSequence([push_seed, generation]))``, so every candidate
+    of a generation (any worker, any machine) meets the same pushes and the next generation new ones.
+    ``direction`` is a name of the four directions or ``None`` for an angle draw. Named directions
+    cycle through ``push_directions`` in an order shuffled per generation (stratified: with 4 or
+    more trials every listed direction is pushed).
+    """
+    c = config
+    rng = np.random.default_rng(np.random.SeedSequence([int(c.push_seed), int(generation)]))
+    order = list(rng.permutation(len(c.push_directions)))
+    out = []
+    for i in range(int(c.push_trials)):
+        name = c.push_directions[order[i % len(order)]]
+        onset = int(rng.integers(c.push_onsets))
+        delay = float(rng.uniform(0.0, c.push_delay_max_s))
+        angle = float(rng.uniform(0.0, 360.0))
+        u = float(rng.uniform(0.0, 1.0))
+        if name == "angle":
+            direction, paper_f = None, push_force_of_angle(angle)
+        else:
+            direction, angle, paper_f = name, DIRECTION_ANGLE_DEG[name], PAPER_PUSH_N[name]
+        lo, hi = (c.push_force_N if c.push_force_N else [f * paper_f for f in c.push_force_fraction])
+        out.append({"onset": onset, "delay_s": delay, "direction": direction, "angle_deg": angle,
+                    "force_N": float(lo + u * (hi - lo))})
+    return out
+
+
+def push_term(config: WalkingCost, trials: list[dict]) -> tuple[float, dict]:
+    """The push term of :class:`WalkingCost` from trial outcomes ``[{survived, up_s}]`` (``up_s``:
+    time up after the pulse began, capped at T = pulse + survive): ``(term, info)``."""
+    c = config
+    T = c.push_pulse_s + c.push_survive_s
+    n = len(trials)
+    if n == 0:
+        return 0.0, {"push_fell_fraction": 0.0, "push_shortfall": 0.0}
+    fell = sum(1 for t in trials if not t["survived"])
+    short = float(np.mean([0.0 if t["survived"] else 1.0 - min(max(float(t["up_s"]), 0.0), T) / T for t in trials]))
+    term = c.push_weight * (fell / n + c.push_shortfall_weight * short)
+    return float(term), {"push_fell_fraction": fell / n, "push_shortfall": short, "push_term": float(term)}
+
+
+def run_push_trials(scenario, config: WalkingCost, draws: list[dict]) -> tuple:
+    """The walk of ``scenario`` and the draws as real push trials after it: ``(WalkResult, trials)``.
+
+    One simulator (:class:`walker.studies.push.PushTrials`) walks ``scenario.duration_s`` (the walk
+    the base cost is computed from, :meth:`PushTrials.walk`), walks on to the ``push_onsets``
+    heel strikes after it (the first a left one) and runs every trial from a clone of its onset's
+    context: ``trials = [{survived, up_s, ...draw}]``. If the walk falls the list is empty; a walk
+    that falls between the onsets counts every trial at a later onset as fallen at once (up_s = 0).
+    """
+    from ..studies.push import PushScenario, PushTrials  # lazy: Drake
+
+    c = config
+    pscn = PushScenario(walk=scenario, walk_in_s=scenario.duration_s, onsets=c.push_onsets, onset_spacing_steps=1,
+                        first_leg="left", pulse_s=c.push_pulse_s, survive_s=c.push_survive_s)
+    pt = PushTrials(pscn)
+    walk = pt.walk()
+    if walk.fell:
+        return walk, []
+    out = []
+    for d in draws:
+        try:
+            r = pt.trial(d["onset"], d["direction"] if d["direction"] is not None else d["angle_deg"], d["force_N"],
+                         trace=False, delay_s=d["delay_s"])
+        except RuntimeError as e:  # the walk-up fell: no gait to push
+            out.append({**d, "survived": False, "up_s": 0.0, "error": str(e).splitlines()[0]})
+            continue
+        up = None if r["survived"] else max(r["fall_after_onset_s"] - d["delay_s"], 0.0)
+        out.append({**d, "survived": bool(r["survived"]), "up_s": c.push_pulse_s + c.push_survive_s if up is None else up,
+                    "onset_leg": r["onset_leg"], "fall_reason": r["fall_reason"]})
+    return walk, out
 
 def walking_groups() -> dict:
     """Groups of the walking objective: :data:`walker.model.params.PARAM_GROUPS` as dotted paths of
@@ -417,15 +575,40 @@ class WalkingObjective(Objective):
     def prepare(self) -> None:
         _walking_module()
 
-    def evaluate(self, scenario) -> EvalResult:
-        starts = list(self.config.start_speeds_m_s)
-        if not starts:
-            return self.cost_of(_walking_module().simulate_walk(scenario))
+    def evaluate(self, scenario, generation: int = 0) -> EvalResult:
+        """The cost of ``scenario``: every start × every contact solver (the scenario's own when the
+        lists are empty), each walked and, with ``push_trials``, pushed with the draws of
+        ``generation`` (:func:`push_draws`); several variants are averaged (:func:`combine_variants`)."""
         import dataclasses
 
-        results = [self.cost_of(_walking_module().simulate_walk(dataclasses.replace(scenario, initial_speed_m_s=v)))
-                   for v in starts]
-        return combine_starts(starts, results)
+        c = self.config
+        draws = push_draws(c, generation) if c.push_trials else []
+        starts, solvers = list(c.start_speeds_m_s), list(c.contact_solvers)
+        if not starts and not solvers:
+            return self.evaluate_one(scenario, draws)
+        keys = [{**({"initial_speed_m_s": float(v)} if v is not None else {}), **({"contact_solver": m} if m else {})}
+                for v in (starts or [None]) for m in (solvers or [None])]
+        results = [self.evaluate_one(dataclasses.replace(scenario, **k), draws) for k in keys]
+        return combine_variants(keys, results)
+
+    def evaluate_at(self, scenario, generation: int) -> EvalResult:
+        return self.evaluate(scenario, generation)
+
+    def evaluate_one(self, scenario, draws=()) -> EvalResult:
+        """One walk of ``scenario`` (:meth:`cost_of`) and, unless it fell, the push trials ``draws``
+        (:func:`run_push_trials`, :func:`push_term`) added to its cost."""
+        if not draws:
+            return self.cost_of(_walking_module().simulate_walk(scenario))
+        walk, trials = run_push_trials(scenario, self.config, list(draws))
+        r = self.cost_of(walk)
+        if r.fell:
+            r.info["push_skipped"] = "the walk fell before the pushes"
+            return r
+        term, info = push_term(self.config, trials)
+        r.info.update(info)
+        r.info["push_trials"] = [[t["direction"] or round(t["angle_deg"], 1), round(t["force_N"], 1), round(t["delay_s"], 3),
+                                  bool(t["survived"]), round(float(t["up_s"]), 3)] for t in trials]
+        return EvalResult(r.cost + term, fell=r.fell, fall_time=r.fall_time, info=r.info)
 
     def cost_of(self, res) -> EvalResult:
         """Eq. 22-23 (plus the weighted terms) of a :class:`walker.studies.walking.WalkResult`."""
@@ -487,11 +670,17 @@ class WalkingObjective(Objective):
 
 
 def combine_starts(starts, results) -> EvalResult:
-    """One candidate walked from several starts: the mean cost; it "fell" if any walk fell
-    (``fall_time``: the earliest fall); ``info["starts"]`` keeps every walk's info."""
+    """One candidate walked from several starts: :func:`combine_variants` keyed by initial speed."""
+    return combine_variants([{"initial_speed_m_s": float(v)} for v in starts], results)
+
+
+def combine_variants(keys, results) -> EvalResult:
+    """One candidate evaluated in several variants (starts, contact solvers; ``keys``: the scenario
+    fields of each): the mean cost; it "fell" if any walk fell (``fall_time``: the earliest fall);
+    ``info["starts"]`` keeps every variant's key and info."""
     fell = [r for r in results if r.fell]
-    info = {"starts": [{"initial_speed_m_s": float(v), "cost": r.cost, "fell": r.fell, "fall_time": r.fall_time, **r.info}
-                       for v, r in zip(starts, results)]}
+    info = {"starts": [{**k, "cost": r.cost, "fell": r.fell, "fall_time": r.fall_time, **r.info}
+                       for k, r in zip(keys, results)]}
     return EvalResult(float(np.mean([r.cost for r in results])), fell=bool(fell),
                       fall_time=min(r.fall_time for r in fell) if fell else None, info=info)
 
@@ -523,4 +712,5 @@ def get_objective(name: str, config=None) -> Objective:
 
 __all__ = ["C0", "FAIL_COST", "MARKERS", "d_steady", "paper_cost", "mean_stride", "EvalResult",
            "Objective", "QuadraticObjective", "QuadraticScenario", "QUADRATIC_OPTIMUM", "ReachObjective", "ReachCost",
-           "WalkingObjective", "WalkingCost", "OBJECTIVES", "get_objective"]
+           "WalkingObjective", "WalkingCost", "OBJECTIVES", "get_objective", "push_draws", "push_term", "push_force_of_angle",
+           "run_push_trials", "combine_variants", "combine_starts"]
