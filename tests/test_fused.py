@@ -62,7 +62,7 @@ def test_fused_controller_state_equals_the_block_states_after_one_second(one_sec
     np.testing.assert_allclose(part("fsm")[:3], state(wd.fsm, 0), rtol=0, atol=1e-9)
     nb = fd.controller.stance_buffer_size
     for k, leg in enumerate(("left", "right")):
-        buf = state(diagram.GetSubsystemByName(f"stance_reflexes_{leg}"))
+        buf = state(diagram.GetSubsystemByName("spinal").GetSubsystemByName(f"stance_reflexes_{leg}"))
         np.testing.assert_allclose(c[F.C_STANCE + k * nb:F.C_STANCE + (k + 1) * nb], buf, rtol=0, atol=1e-9)
     # and the internal model's signals at that instant
     w = fd.controller.signals_port.Eval(fd.controller.GetMyContextFromRoot(fctx))

@@ -5,10 +5,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from walker.body.plant import add_body
-from walker.diagrams import build_fixed_trunk, write_diagrams
+from walker.diagrams import LAYERS, build_fixed_trunk, write_diagrams
 from walker.body.kinematics import ankle_position, ankle_positions, leg_ik
 from walker.model.params import N_JOINTS, initial_joint_angles
 from walker.model.scenario import ScenarioError, load_scenario
@@ -88,26 +88,36 @@ def test_random_targets_respect_range_and_slack_length():
 def test_fixed_trunk_diagram_is_wired_without_loops_and_names_its_blocks():
     q0 = initial_joint_angles()
     fd = build_fixed_trunk(R.MovementSchedule([0.0], [0.5], [q0], np.ones(N_JOINTS)))
-    names = {s.get_name() for s in fd.diagram.GetSystems()}
-    for n in ("plant", "muscles", "musculoskeletal_geometry", "planner", "inverse_dynamics", "force_distribution",
-              "inverse_muscle_model", "stretch_reflex", "joint_limits", "state_estimate"):
-        assert n in names
+    # one sub-diagram per layer at the top, the blocks inside them
+    layers = {s.get_name(): s for s in fd.diagram.GetSystems() if isinstance(s, Diagram)}
+    assert set(layers) == set(LAYERS) and fd.layers.keys() == layers.keys()
+    inside = {name: {s.get_name() for s in d.GetSystems()} for name, d in layers.items()}
+    for layer, blocks in {"body": ("plant", "joint_limits"), "muscles": ("muscles", "musculoskeletal_geometry"),
+                          "sensors": ("state_estimate", "trunk_state"), "spinal": ("stretch_reflex",),
+                          "supraspinal": ("schedule", "planner", "inverse_dynamics", "force_distribution",
+                                          "inverse_muscle_model")}.items():
+        assert set(blocks) <= inside[layer], (layer, inside[layer])
     ctx = fd.diagram.CreateDefaultContext()
     fd.initialize(ctx, q0)
     # with the muscles just slack and no planned acceleration, the only torque demand is gravity
-    tau = fd.diagram.GetSubsystemByName("inverse_dynamics").GetOutputPort("joint_torque").Eval(
-        fd.diagram.GetSubsystemByName("inverse_dynamics").GetMyContextFromRoot(ctx))
+    tau = layers["supraspinal"].GetOutputPort("desired_torque").Eval(layers["supraspinal"].GetMyContextFromRoot(ctx))
     assert np.all(np.isfinite(tau)) and abs(tau[0]) > 1.0
+    # the handles are the leaf blocks inside the layers: the same value through either
+    leaf = fd.inverse_dynamics.GetOutputPort("joint_torque").Eval(fd.inverse_dynamics.GetMyContextFromRoot(ctx))
+    assert np.array_equal(leaf, tau)
 
 
 def test_committed_diagram_matches_the_generated_one(tmp_path):
     written = write_diagrams(tmp_path)
     names = lambda p: sorted(re.findall(r"name=([A-Za-z0-9_]+)", Path(p).read_text()))  # noqa: E731
-    for name in ("fixed_trunk", "walking"):
+    for name in ("fixed_trunk", "walking", "fixed_trunk_blocks", "walking_blocks"):
         assert names(tmp_path / f"{name}.dot") == names(ROOT / "diagrams" / f"{name}.dot"), "run `walker diagram`"
         assert (tmp_path / f"{name}.svg").read_text().lstrip().startswith(("<?xml", "<svg", "<!DOCTYPE"))
-    assert "stance_reflexes_left" in names(tmp_path / "walking.dot")
-    assert len(written) == 4
+    # the top level shows the layers, the blocks drawing what is inside them
+    assert set(LAYERS) <= set(names(tmp_path / "walking.dot"))
+    assert "stance_reflexes_left" not in names(tmp_path / "walking.dot")
+    assert "stance_reflexes_left" in names(tmp_path / "walking_blocks.dot")
+    assert len(written) == 8
 
 
 def _short_centre_out(n_movements, **kw):

@@ -1,5 +1,12 @@
 """Builder functions: the model's Simulink architecture as Drake diagrams.
 
+Both builders compose one sub-diagram per layer (:data:`LAYERS`, the floors the data flow down:
+``_sensor_layer`` → ``_supraspinal_layer`` → ``_spinal_layer`` → ``_muscle_layer`` → ``_body_layer``),
+each with named exported ports, wired by name in ``_add_layers``; ``walker diagram`` draws the
+layers (``diagrams/NAME.svg``) and the blocks inside them (``diagrams/NAME_blocks.svg``). The
+handles of the returned dataclasses are the leaf blocks, reachable from a root context with
+``GetMyContextFromRoot``; ``layers`` holds the sub-diagrams.
+
 ``build_fixed_trunk`` — the swing-leg study body (paper "Swing leg movement"): trunk
 welded in space, both legs hanging free; the swing-leg controller (planner →
 internal model → stretch reflex → muscles) drives the legs whose joints are planned.
@@ -24,22 +31,25 @@ from pathlib import Path
 import numpy as np
 from pydrake.math import RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Adder, ConstantVectorSource, Demultiplexer, LogVectorOutput, MatrixGain
+from pydrake.systems.primitives import Adder, ConstantVectorSource, Demultiplexer, LogVectorOutput, MatrixGain, PassThrough
 
 from .body import plant as body_mod
 from .body.perturbation import PushPulse
 from .model.params import N_JOINTS, N_MUSCLES, initial_joint_angles, mat_file, raw
 from .muscles.mtu import SIGNALS, MuscleBank, MuscleTorques, MusculoskeletalGeometry, mtu_lengths
 from .sensors.contact import ContactSensor
-from .sensors.filters import low_pass_filter
+from .sensors.filters import filtered_derivative, low_pass_filter
+from .sensors.layout import N_BODY
 from .sensors.vestibular import add_vestibular
 from .spinal.leg_selector import LegSelector
 from .spinal.stance_reflexes import add_stance_reflexes
 from .spinal.stretch_reflex import StretchReflex
 from .supraspinal.balance import BalanceControl
-from .supraspinal.internal_model import ForceDistribution, InverseDynamics, InverseMuscleModel, distribute_forces
+from .supraspinal.internal_model import (AUTHORS_FIXED_ITERATIONS, ForceDistribution, InverseDynamics, InverseMuscleModel,
+                                         distribute_forces)
 from .supraspinal.planner import MinimumJerkPlanner
 from .supraspinal.schedule import MovementSchedule
+from .supraspinal.weighted_distribution import MinimumStimulationDistribution
 from .supraspinal.state_machine import STEP_DURATION, GaitStateMachine
 
 #: LPF time constant of the internal model's state estimate [s] (§1.3 q_delayed, §8 item 1)
@@ -66,6 +76,8 @@ class FixedTrunkDiagram:
     torque_lead: object = None
     inverse_dynamics: object = None
     distribution: object = None
+    #: the layer sub-diagrams (:data:`LAYERS`: name -> diagram) with their named ports
+    layers: dict = None
 
     def initialize(self, context, q0, qd0=None, *, udot_start: str = "zero", muscle_start: str = "slack"):
         """Set the state at t = 0 (MODEL_SPEC §2.9 conventions).
@@ -124,15 +136,13 @@ def reflex_udot_state0(udot_start: str, u0):
 
 @dataclass
 class _Core:
-    """Blocks shared by every builder (internal)."""
+    """Handles of the blocks inside the layers (internal): leaf systems, reachable from a root
+    context with ``GetMyContextFromRoot``."""
 
     joints: object
     qdd: object
     geometry: object
     muscles: object
-    #: C++ demultiplexed geometry and muscle signals: ``mtu_length``, ``mtu_velocity``,
-    #: ``moment_arms`` and :data:`walker.muscles.mtu.SIGNALS` -> output port
-    signals: dict
     torques: object
     planner: object
     estimate: object
@@ -144,113 +154,291 @@ class _Core:
     torque_lead: object = None
 
 
-def _add_core(builder, body, period, *, muscle_substeps, force_distribution, state_estimate_tau, state_estimate_x0=None,
-              distribution_iterations=None, distribution_exclude=(), limit_aware: bool = False,
-              torque_lead=0.0) -> _Core:
-    """Musculoskeletal layer and swing-leg controller, wired around ``body.plant``.
+#: the layers, in the order the data flow down the floors (MODEL_SPEC §1.2): one sub-diagram each
+LAYERS = ("sensors", "supraspinal", "spinal", "muscles", "body")
 
-    Leaves unconnected: ``muscles.stimulation`` (the spinal output), the planner's
-    ``target``, ``phase`` and ``swing_mask``, and ``inverse_dynamics.base_state``.
+
+def _pass(b: DiagramBuilder, name: str, size: int):
+    """A named C++ pass-through whose input the layer exports as ``name``; returns its output port
+    (for helpers that connect from an output port, e.g. :func:`add_vestibular`)."""
+    pt = b.AddNamedSystem(name, PassThrough(size))
+    b.ExportInput(pt.get_input_port(), name)
+    return pt.get_output_port()
+
+
+def _body_layer(period: float, *, fixed_trunk: bool, trunk_height: float = 1.5, contact_solver: str | None = None,
+                ground: str = "half_space", push: bool = False):
+    """Body (MODEL_SPEC §2): plant and scene graph, soft joint limits, the joint-state selections and
+    (``push``) the :class:`walker.body.perturbation.PushPulse` on the trunk.
+
+    Input ``muscle_torque`` (8); outputs ``plant_state``, ``joint_state`` (16: q, q̇), ``joint_acceleration`` (8).
+    Returns the layer and the ``body``, ``joint_state``, ``joint_acceleration`` and push blocks.
     """
+    b = DiagramBuilder()
+    if fixed_trunk:
+        body = body_mod.add_body(b, time_step=period, fixed_trunk=True, trunk_position_model=(0.0, trunk_height, 0.0),
+                                 ground=False)
+    else:
+        body = body_mod.add_body(b, time_step=period, fixed_trunk=False, ground=True, contact_approximation=contact_solver,
+                                 ground_shape=ground)
     plant = body.plant
-    joints = builder.AddNamedSystem("joint_state", body.joint_state_selector())
-    builder.Connect(plant.get_state_output_port(), joints.get_input_port())
-    nv = plant.num_velocities()
-    sel_acc = np.zeros((N_JOINTS, nv))
+    joints = b.AddNamedSystem("joint_state", body.joint_state_selector())
+    b.Connect(plant.get_state_output_port(), joints.get_input_port())
+    sel_acc = np.zeros((N_JOINTS, plant.num_velocities()))
     sel_acc[np.arange(N_JOINTS), body.v_joint_index] = 1.0
-    qdd = builder.AddNamedSystem("joint_acceleration", MatrixGain(sel_acc))
-    builder.Connect(plant.get_generalized_acceleration_output_port(), qdd.get_input_port())
+    qdd = b.AddNamedSystem("joint_acceleration", MatrixGain(sel_acc))
+    b.Connect(plant.get_generalized_acceleration_output_port(), qdd.get_input_port())
+    limits = b.AddNamedSystem("joint_limits", body_mod.JointLimits())
+    b.Connect(joints.get_output_port(), limits.GetInputPort("joint_state"))
+    total = b.AddNamedSystem("joint_torque", Adder(2, N_JOINTS))
+    b.Connect(limits.GetOutputPort("joint_torque"), total.get_input_port(1))
+    to_plant = b.AddNamedSystem("torque_to_generalized_force", body.joint_torque_to_generalized_force())
+    b.Connect(total.get_output_port(), to_plant.get_input_port())
+    b.Connect(to_plant.get_output_port(), plant.get_applied_generalized_force_input_port())
+    pulse = None
+    if push:
+        pulse = b.AddNamedSystem("push", PushPulse(body.trunk.index(), period))
+        b.Connect(pulse.GetOutputPort("spatial_force"), plant.get_applied_spatial_force_input_port())
+    b.ExportInput(total.get_input_port(0), "muscle_torque")
+    b.ExportOutput(plant.get_state_output_port(), "plant_state")
+    b.ExportOutput(joints.get_output_port(), "joint_state")
+    b.ExportOutput(qdd.get_output_port(), "joint_acceleration")
+    return b.Build(), body, joints, qdd, pulse
 
-    geometry = builder.AddNamedSystem("musculoskeletal_geometry", MusculoskeletalGeometry())
-    builder.Connect(joints.get_output_port(), geometry.GetInputPort("joint_state"))
+
+def _muscle_layer(period: float, muscle_substeps):
+    """Muscles (MODEL_SPEC §3): geometry, the 22 MTUs and their joint torques.
+
+    Inputs ``joint_state`` (16), ``stimulation`` (22); outputs ``joint_torque`` (8), ``mtu_length``,
+    ``mtu_velocity`` (22), ``moment_arms`` (8·22), ``activation`` and the :data:`walker.muscles.mtu.SIGNALS` (22 each).
+    """
+    b = DiagramBuilder()
+    geometry = b.AddNamedSystem("musculoskeletal_geometry", MusculoskeletalGeometry())
+    b.ExportInput(geometry.GetInputPort("joint_state"), "joint_state")
     # one Python output per block, split in C++ (each Python port costs a callback per step)
-    split_geo = builder.AddNamedSystem("geometry_signals", Demultiplexer([N_MUSCLES, N_MUSCLES, N_JOINTS * N_MUSCLES]))
-    builder.Connect(geometry.GetOutputPort("geometry"), split_geo.get_input_port())
+    split_geo = b.AddNamedSystem("geometry_signals", Demultiplexer([N_MUSCLES, N_MUSCLES, N_JOINTS * N_MUSCLES]))
+    b.Connect(geometry.GetOutputPort("geometry"), split_geo.get_input_port())
     sig = {name: split_geo.get_output_port(i) for i, name in enumerate(("mtu_length", "mtu_velocity", "moment_arms"))}
     kwargs = {} if muscle_substeps is None else {"substeps": muscle_substeps}
-    muscles = builder.AddNamedSystem("muscles", MuscleBank(period=period, **kwargs))
-    builder.Connect(sig["mtu_length"], muscles.GetInputPort("mtu_length"))
-    builder.Connect(sig["mtu_velocity"], muscles.GetInputPort("mtu_velocity"))
-    split_mus = builder.AddNamedSystem("muscle_signals", Demultiplexer(len(SIGNALS) * N_MUSCLES, N_MUSCLES))
-    builder.Connect(muscles.GetOutputPort("signals"), split_mus.get_input_port())
+    muscles = b.AddNamedSystem("muscles", MuscleBank(period=period, **kwargs))
+    b.ExportInput(muscles.GetInputPort("stimulation"), "stimulation")
+    b.Connect(sig["mtu_length"], muscles.GetInputPort("mtu_length"))
+    b.Connect(sig["mtu_velocity"], muscles.GetInputPort("mtu_velocity"))
+    split_mus = b.AddNamedSystem("muscle_signals", Demultiplexer(len(SIGNALS) * N_MUSCLES, N_MUSCLES))
+    b.Connect(muscles.GetOutputPort("signals"), split_mus.get_input_port())
     sig.update({name: split_mus.get_output_port(i) for i, name in enumerate(SIGNALS)})
-    torques = builder.AddNamedSystem("muscle_torques", MuscleTorques())
-    builder.Connect(sig["moment_arms"], torques.GetInputPort("moment_arms"))
-    builder.Connect(sig["force"], torques.GetInputPort("force"))
-    limits = builder.AddNamedSystem("joint_limits", body_mod.JointLimits())
-    builder.Connect(joints.get_output_port(), limits.GetInputPort("joint_state"))
-    total = builder.AddNamedSystem("joint_torque", Adder(2, N_JOINTS))
-    builder.Connect(torques.GetOutputPort("joint_torque"), total.get_input_port(0))
-    builder.Connect(limits.GetOutputPort("joint_torque"), total.get_input_port(1))
-    to_plant = builder.AddNamedSystem("torque_to_generalized_force", body.joint_torque_to_generalized_force())
-    builder.Connect(total.get_output_port(), to_plant.get_input_port())
-    builder.Connect(to_plant.get_output_port(), plant.get_applied_generalized_force_input_port())
+    torques = b.AddNamedSystem("muscle_torques", MuscleTorques())
+    b.Connect(sig["moment_arms"], torques.GetInputPort("moment_arms"))
+    b.Connect(sig["force"], torques.GetInputPort("force"))
+    b.ExportOutput(torques.GetOutputPort("joint_torque"), "joint_torque")
+    for name, port in sig.items():
+        b.ExportOutput(port, name)
+    b.ExportOutput(muscles.GetOutputPort("activation"), "activation")
+    return b.Build(), geometry, muscles, torques
 
-    planner = builder.AddNamedSystem("planner", MinimumJerkPlanner(period=period))
-    builder.Connect(joints.get_output_port(), planner.GetInputPort("joint_state"))
-    builder.Connect(qdd.get_output_port(), planner.GetInputPort("joint_acceleration"))
 
-    estimate = builder.AddNamedSystem("state_estimate", low_pass_filter(state_estimate_tau, 2 * N_JOINTS, period, state_estimate_x0))
-    builder.Connect(joints.get_output_port(), estimate.get_input_port())
+def _sensor_layer(body, period: float, *, state_estimate_tau: float, state_estimate_x0=None, trunk_height: float = 1.5):
+    """Sensors (MODEL_SPEC §1.3, §2.7, §2.10): the internal model's delayed joint state and, for the
+    walking body, the vestibular system and the foot-contact flags; a welded trunk's pose is known.
+
+    Inputs ``joint_state`` (16) and (walking) ``plant_state``; outputs ``joint_state_estimate`` (16),
+    ``world_sensors`` (12; for a fixed trunk its constant pose) and (walking) ``body_sensors`` (13),
+    ``contact`` (2). Returns the layer and its state-estimate LPF.
+    """
+    b = DiagramBuilder()
+    estimate = b.AddNamedSystem("state_estimate",
+                                low_pass_filter(state_estimate_tau, 2 * N_JOINTS, period, state_estimate_x0))
+    b.ExportInput(estimate.get_input_port(), "joint_state")
+    b.ExportOutput(estimate.get_output_port(), "joint_state_estimate")
+    if body.fixed_trunk:
+        base = b.AddNamedSystem("trunk_state", ConstantVectorSource(np.array([0.0, trunk_height, 0.0] + [0.0] * 9)))
+        b.ExportOutput(base.get_output_port(), "world_sensors")
+        return b.Build(), estimate
+    state = _pass(b, "plant_state", body.num_plant_states)
+    vest = add_vestibular(b, body, period, state=state)
+    contact = b.AddNamedSystem("contact_sensor", ContactSensor(body))
+    b.Connect(state, contact.GetInputPort("state"))
+    b.ExportOutput(vest.body_sensors, "body_sensors")
+    b.ExportOutput(vest.world_sensors, "world_sensors")
+    b.ExportOutput(contact.GetOutputPort("contact"), "contact")
+    return b.Build(), estimate
+
+
+def _supraspinal_layer(period: float, *, force_distribution: str, distribution_iterations=None, distribution_exclude=(),
+                       limit_aware: bool = False, torque_lead=0.0, schedule=None, fsm=None, balance=None):
+    """Supraspinal layer (MODEL_SPEC §6): the movement goals (a ``schedule`` for the fixed trunk,
+    state machine + balance control for walking), the minimum-jerk planner and the internal model
+    (inverse dynamics, force distribution, inverse muscle model).
+
+    Inputs ``joint_state``, ``joint_acceleration``, ``joint_state_estimate``, ``base_state`` (12),
+    ``moment_arms``, ``force_length``, ``force_velocity``, ``fiber_length`` and (walking)
+    ``body_sensors``, ``contact``. Outputs ``descending_command`` (22), ``desired_acceleration``
+    (8), ``desired_torque`` (8, τ̃ of the inverse dynamics), ``target`` (24) and (walking)
+    ``left_stance``, ``trailing_stance``, ``fsm_state``.
+    """
+    b = DiagramBuilder()
+    planner = b.AddNamedSystem("planner", MinimumJerkPlanner(period=period))
+    b.ExportInput(planner.GetInputPort("joint_state"), "joint_state")
+    b.ExportInput(planner.GetInputPort("joint_acceleration"), "joint_acceleration")
+    if schedule is not None:
+        goals = b.AddNamedSystem("schedule", schedule)
+        for name in ("target", "phase", "swing_mask"):
+            b.Connect(goals.GetOutputPort(name), planner.GetInputPort(name))
+        target = goals.GetOutputPort("target")
+    else:
+        b.AddNamedSystem("gait_state_machine", fsm)
+        b.AddNamedSystem("balance_control", balance)
+        b.ExportInput(fsm.GetInputPort("contact"), "contact")
+        b.ExportInput(balance.GetInputPort("body_sensors"), "body_sensors")
+        b.Connect(fsm.GetOutputPort("left_stance"), balance.GetInputPort("left_stance"))
+        b.Connect(fsm.GetOutputPort("early"), balance.GetInputPort("early"))
+        b.Connect(balance.GetOutputPort("target"), planner.GetInputPort("target"))
+        b.Connect(fsm.GetOutputPort("phase"), planner.GetInputPort("phase"))
+        b.Connect(fsm.GetOutputPort("swing_mask"), planner.GetInputPort("swing_mask"))
+        target = balance.GetOutputPort("target")
+        for name in ("left_stance", "trailing_stance"):
+            b.ExportOutput(fsm.GetOutputPort(name), name)
+        b.ExportOutput(fsm.GetOutputPort("state"), "fsm_state")
     ctrl_plant, ctrl = body_mod.make_controller_plant()
-    inv_dyn = builder.AddNamedSystem(
-        "inverse_dynamics", InverseDynamics(ctrl_plant, ctrl.q_joint_index, ctrl.v_joint_index, ctrl.trunk, body_mod.R_WM)
-    )
-    builder.Connect(estimate.get_output_port(), inv_dyn.GetInputPort("joint_state"))
-    builder.Connect(planner.GetOutputPort("desired_acceleration"), inv_dyn.GetInputPort("desired_acceleration"))
+    inv_dyn = b.AddNamedSystem(
+        "inverse_dynamics", InverseDynamics(ctrl_plant, ctrl.q_joint_index, ctrl.v_joint_index, ctrl.trunk, body_mod.R_WM))
+    b.ExportInput(inv_dyn.GetInputPort("joint_state"), "joint_state_estimate")
+    b.ExportInput(inv_dyn.GetInputPort("base_state"), "base_state")
+    b.Connect(planner.GetOutputPort("desired_acceleration"), inv_dyn.GetInputPort("desired_acceleration"))
     if force_distribution == "min_stimulation":  # capacity-weighted (walker.supraspinal.weighted_distribution)
-        from .supraspinal.internal_model import AUTHORS_FIXED_ITERATIONS
-        from .supraspinal.weighted_distribution import MinimumStimulationDistribution
-
         if distribution_exclude:
             raise ValueError("force_distribution = min_stimulation weights the muscles itself: no distribution_exclude")
-        dist = builder.AddNamedSystem("force_distribution",
-                                      MinimumStimulationDistribution(distribution_iterations or AUTHORS_FIXED_ITERATIONS))
-        builder.Connect(sig["force_length"], dist.GetInputPort("force_length"))
-        builder.Connect(sig["force_velocity"], dist.GetInputPort("force_velocity"))
+        dist = b.AddNamedSystem("force_distribution",
+                                MinimumStimulationDistribution(distribution_iterations or AUTHORS_FIXED_ITERATIONS))
     else:
-        dist = builder.AddNamedSystem("force_distribution", ForceDistribution(force_distribution, distribution_iterations,
-                                                                                distribution_exclude))
+        dist = b.AddNamedSystem("force_distribution", ForceDistribution(force_distribution, distribution_iterations,
+                                                                        distribution_exclude))
     demand = inv_dyn.GetOutputPort("joint_torque")
     lead = None
     lead_gain = np.broadcast_to(np.asarray(torque_lead, float), (N_JOINTS,))
     if np.any(lead_gain > 0):
         # phase lead on the torque demand, τ̃ + T_lead · DER_τf(τ̃) (τf = 2.5 ms): the inverse muscle
         # model treats activation as instantaneous, the muscles lag their stimulation by τ_A = 10 ms
-        from .sensors.filters import filtered_derivative
-
-        lead = builder.AddNamedSystem("torque_lead_derivative", filtered_derivative(TORQUE_LEAD_FILTER_TAU, N_JOINTS, period))
-        builder.Connect(demand, lead.get_input_port())
-        gain = builder.AddNamedSystem("torque_lead_gain", MatrixGain(np.diag(lead_gain)))
-        builder.Connect(lead.get_output_port(), gain.get_input_port())
-        led = builder.AddNamedSystem("torque_demand_with_lead", Adder(2, N_JOINTS))
-        builder.Connect(demand, led.get_input_port(0))
-        builder.Connect(gain.get_output_port(), led.get_input_port(1))
+        lead = b.AddNamedSystem("torque_lead_derivative", filtered_derivative(TORQUE_LEAD_FILTER_TAU, N_JOINTS, period))
+        b.Connect(demand, lead.get_input_port())
+        gain = b.AddNamedSystem("torque_lead_gain", MatrixGain(np.diag(lead_gain)))
+        b.Connect(lead.get_output_port(), gain.get_input_port())
+        led = b.AddNamedSystem("torque_demand_with_lead", Adder(2, N_JOINTS))
+        b.Connect(demand, led.get_input_port(0))
+        b.Connect(gain.get_output_port(), led.get_input_port(1))
         demand = led.get_output_port()
     if limit_aware:
         # the internal model also predicts the soft-limit torques (§2.5) at its estimate, so the muscles
         # are asked only for the rest: τ̃_muscle = τ̃ − τ_limit(q̂, q̂̇) (the as-built model ignores them)
-        est_limits = builder.AddNamedSystem("estimated_joint_limits", body_mod.JointLimits())
-        builder.Connect(estimate.get_output_port(), est_limits.GetInputPort("joint_state"))
-        minus = builder.AddNamedSystem("minus_estimated_limits", MatrixGain(-np.eye(N_JOINTS)))
-        builder.Connect(est_limits.GetOutputPort("joint_torque"), minus.get_input_port())
-        muscle_share = builder.AddNamedSystem("muscle_torque_demand", Adder(2, N_JOINTS))
-        builder.Connect(demand, muscle_share.get_input_port(0))
-        builder.Connect(minus.get_output_port(), muscle_share.get_input_port(1))
-        builder.Connect(muscle_share.get_output_port(), dist.GetInputPort("joint_torque"))
+        est_limits = b.AddNamedSystem("estimated_joint_limits", body_mod.JointLimits())
+        b.ConnectInput("joint_state_estimate", est_limits.GetInputPort("joint_state"))
+        minus = b.AddNamedSystem("minus_estimated_limits", MatrixGain(-np.eye(N_JOINTS)))
+        b.Connect(est_limits.GetOutputPort("joint_torque"), minus.get_input_port())
+        muscle_share = b.AddNamedSystem("muscle_torque_demand", Adder(2, N_JOINTS))
+        b.Connect(demand, muscle_share.get_input_port(0))
+        b.Connect(minus.get_output_port(), muscle_share.get_input_port(1))
+        b.Connect(muscle_share.get_output_port(), dist.GetInputPort("joint_torque"))
     else:
-        builder.Connect(demand, dist.GetInputPort("joint_torque"))
-    builder.Connect(sig["moment_arms"], dist.GetInputPort("moment_arms"))
-    inv_mus = builder.AddNamedSystem("inverse_muscle_model", InverseMuscleModel())
-    builder.Connect(dist.GetOutputPort("muscle_force"), inv_mus.GetInputPort("muscle_force"))
+        b.Connect(demand, dist.GetInputPort("joint_torque"))
+    b.ExportInput(dist.GetInputPort("moment_arms"), "moment_arms")
+    inv_mus = b.AddNamedSystem("inverse_muscle_model", InverseMuscleModel())
+    b.Connect(dist.GetOutputPort("muscle_force"), inv_mus.GetInputPort("muscle_force"))
     for name in ("force_length", "force_velocity", "fiber_length"):
-        builder.Connect(sig[name], inv_mus.GetInputPort(name))
+        b.ExportInput(inv_mus.GetInputPort(name), name)
+    if force_distribution == "min_stimulation":  # the weights read the muscles' capacity too
+        for name in ("force_length", "force_velocity"):
+            b.ConnectInput(name, dist.GetInputPort(name))
+    b.ExportOutput(inv_mus.GetOutputPort("descending_command"), "descending_command")
+    b.ExportOutput(planner.GetOutputPort("desired_acceleration"), "desired_acceleration")
+    b.ExportOutput(inv_dyn.GetOutputPort("joint_torque"), "desired_torque")
+    b.ExportOutput(target, "target")
+    return b.Build(), planner, inv_dyn, dist, inv_mus, lead
 
-    reflex = builder.AddNamedSystem("stretch_reflex", StretchReflex(period=period))
-    builder.Connect(inv_mus.GetOutputPort("descending_command"), reflex.GetInputPort("descending_command"))
-    builder.Connect(sig["fiber_length"], reflex.GetInputPort("fiber_length"))
-    builder.Connect(sig["fiber_velocity"], reflex.GetInputPort("fiber_velocity"))
-    return _Core(joints, qdd, geometry, muscles, sig, torques, planner, estimate, inv_dyn, dist, inv_mus, reflex, lead)
+
+def _spinal_layer(period: float, *, walking: bool, params=None):
+    """Spinal layer (MODEL_SPEC §4–5): the swing stretch reflex and (walking) both legs' delayed
+    stance reflexes and the leg selector.
+
+    Inputs ``descending_command``, ``fiber_length``, ``fiber_velocity`` (22 each) and (walking)
+    ``muscle_force`` (22), ``body_sensors`` (13), ``left_stance``, ``trailing_stance``; outputs
+    ``stimulation`` (22, to the muscles) and ``swing_stimulation`` (22, the stretch reflex's).
+    Returns the layer and its stretch reflex.
+    """
+    b = DiagramBuilder()
+    reflex = b.AddNamedSystem("stretch_reflex", StretchReflex(period=period))
+    b.ExportInput(reflex.GetInputPort("descending_command"), "descending_command")
+    b.ExportInput(reflex.GetInputPort("fiber_velocity"), "fiber_velocity")
+    b.ExportOutput(reflex.GetOutputPort("stimulation"), "swing_stimulation")
+    if not walking:  # both legs under the swing stretch reflex
+        b.ExportInput(reflex.GetInputPort("fiber_length"), "fiber_length")
+        b.ExportOutput(reflex.GetOutputPort("stimulation"), "stimulation")
+        return b.Build(), reflex
+    fiber_length = _pass(b, "fiber_length", N_MUSCLES)
+    b.Connect(fiber_length, reflex.GetInputPort("fiber_length"))
+    muscle_force, body_sensors = _pass(b, "muscle_force", N_MUSCLES), _pass(b, "body_sensors", N_BODY)
+    stance = {leg: add_stance_reflexes(b, leg, period, muscle_force=muscle_force, fiber_length=fiber_length,
+                                       body_sensors=body_sensors, swing_stimulation=reflex.GetOutputPort("stimulation"),
+                                       params=params)
+              for leg in ("left", "right")}
+    selector = b.AddNamedSystem("leg_selector", LegSelector())
+    b.Connect(stance["left"].GetOutputPort("stimulation"), selector.GetInputPort("stance_stimulation_left"))
+    b.Connect(stance["right"].GetOutputPort("stimulation"), selector.GetInputPort("stance_stimulation_right"))
+    b.Connect(reflex.GetOutputPort("stimulation"), selector.GetInputPort("swing_stimulation"))
+    b.ExportInput(selector.GetInputPort("left_stance"), "left_stance")
+    b.ExportInput(selector.GetInputPort("trailing_stance"), "trailing_stance")
+    b.ExportOutput(selector.GetOutputPort("stimulation"), "stimulation")
+    return b.Build(), reflex
+
+
+def _connect(builder, src, dst, *names):
+    """Connect the equally named exported ports ``src.NAME -> dst.NAME`` of two layers."""
+    for name in names:
+        builder.Connect(src.GetOutputPort(name), dst.GetInputPort(name))
+
+
+def _add_layers(builder, period, *, fixed_trunk: bool, trunk_height: float = 1.5, contact_solver=None, ground="half_space",
+                push: bool = False, muscle_substeps=None, force_distribution="as_built",
+                state_estimate_tau=STATE_ESTIMATE_TAU, state_estimate_x0=None, distribution_iterations=None,
+                distribution_exclude=(), limit_aware=False, torque_lead=0.0, schedule=None, fsm=None, balance=None,
+                params=None):
+    """One sub-diagram per layer (:data:`LAYERS`) in ``builder``, wired through their named ports.
+
+    Returns the layers (name -> sub-diagram), the :class:`walker.body.plant.Body`, the leaf
+    handles (:class:`_Core`) and the push pulse (or None).
+    """
+    body_d, body, joints, qdd, pulse = _body_layer(period, fixed_trunk=fixed_trunk, trunk_height=trunk_height,
+                                                   contact_solver=contact_solver, ground=ground, push=push)
+    mus_d, geometry, muscles, torques = _muscle_layer(period, muscle_substeps)
+    sen_d, estimate = _sensor_layer(body, period, state_estimate_tau=state_estimate_tau, state_estimate_x0=state_estimate_x0,
+                                    trunk_height=trunk_height)
+    sup_d, planner, inv_dyn, dist, inv_mus, lead = _supraspinal_layer(
+        period, force_distribution=force_distribution, distribution_iterations=distribution_iterations,
+        distribution_exclude=distribution_exclude, limit_aware=limit_aware, torque_lead=torque_lead, schedule=schedule,
+        fsm=fsm, balance=balance)
+    spi_d, reflex = _spinal_layer(period, walking=not fixed_trunk, params=params)
+    L = {}
+    for name, d in zip(LAYERS, (sen_d, sup_d, spi_d, mus_d, body_d)):
+        d.set_name(name)
+        L[name] = builder.AddSystem(d)
+    # down the floors: sensors -> supraspinal -> spinal -> muscles -> body, and the body's state back up
+    _connect(builder, L["sensors"], L["supraspinal"], "joint_state_estimate")
+    builder.Connect(L["sensors"].GetOutputPort("world_sensors"), L["supraspinal"].GetInputPort("base_state"))
+    _connect(builder, L["supraspinal"], L["spinal"], "descending_command")
+    _connect(builder, L["spinal"], L["muscles"], "stimulation")
+    builder.Connect(L["muscles"].GetOutputPort("joint_torque"), L["body"].GetInputPort("muscle_torque"))
+    _connect(builder, L["muscles"], L["supraspinal"], "moment_arms", "force_length", "force_velocity", "fiber_length")
+    _connect(builder, L["muscles"], L["spinal"], "fiber_length", "fiber_velocity")
+    _connect(builder, L["body"], L["sensors"], "joint_state")
+    _connect(builder, L["body"], L["muscles"], "joint_state")
+    _connect(builder, L["body"], L["supraspinal"], "joint_state", "joint_acceleration")
+    if not fixed_trunk:
+        _connect(builder, L["supraspinal"], L["spinal"], "left_stance", "trailing_stance")
+        _connect(builder, L["sensors"], L["supraspinal"], "body_sensors", "contact")
+        _connect(builder, L["sensors"], L["spinal"], "body_sensors")
+        builder.Connect(L["muscles"].GetOutputPort("force"), L["spinal"].GetInputPort("muscle_force"))
+        _connect(builder, L["body"], L["sensors"], "plant_state")
+    core = _Core(joints, qdd, geometry, muscles, torques, planner, estimate, inv_dyn, dist, inv_mus, reflex, lead)
+    return L, body, core, pulse
 
 
 def _log(builder, ports: dict, period: float) -> dict:
@@ -280,33 +468,25 @@ def build_fixed_trunk(schedule, *, period: float = 1e-3, trunk_height: float = 1
     or one T per joint).
     """
     builder = DiagramBuilder()
-    body = body_mod.add_body(builder, time_step=period, fixed_trunk=True, trunk_position_model=(0.0, trunk_height, 0.0), ground=False)
-    core = _add_core(builder, body, period, muscle_substeps=muscle_substeps, force_distribution=force_distribution,
-                     state_estimate_tau=state_estimate_tau, distribution_iterations=distribution_iterations,
-                     distribution_exclude=distribution_exclude, limit_aware=limit_aware, torque_lead=torque_lead)
-    sched = builder.AddNamedSystem("schedule", schedule)
-    for name in ("target", "phase", "swing_mask"):
-        builder.Connect(sched.GetOutputPort(name), core.planner.GetInputPort(name))
-    base = builder.AddNamedSystem("trunk_state", ConstantVectorSource(np.array([0.0, trunk_height, 0.0] + [0.0] * 9)))
-    builder.Connect(base.get_output_port(), core.inv_dyn.GetInputPort("base_state"))
-    # spinal: both legs under the swing stretch reflex
-    builder.Connect(core.reflex.GetOutputPort("stimulation"), core.muscles.GetInputPort("stimulation"))
-
+    L, body, core, _ = _add_layers(builder, period, fixed_trunk=True, trunk_height=trunk_height, muscle_substeps=muscle_substeps,
+                                   force_distribution=force_distribution, state_estimate_tau=state_estimate_tau,
+                                   distribution_iterations=distribution_iterations, distribution_exclude=distribution_exclude,
+                                   limit_aware=limit_aware, torque_lead=torque_lead, schedule=schedule)
     loggers = _log(builder, {
-        "joint_state": core.joints.get_output_port(),
-        "desired_acceleration": core.planner.GetOutputPort("desired_acceleration"),
-        "target": sched.GetOutputPort("target"),
-        "desired_torque": core.inv_dyn.GetOutputPort("joint_torque"),
-        "muscle_torque": core.torques.GetOutputPort("joint_torque"),
-        "descending_command": core.inv_mus.GetOutputPort("descending_command"),
-        "stimulation": core.reflex.GetOutputPort("stimulation"),
-        "muscle_force": core.signals["force"],
-        "activation": core.muscles.GetOutputPort("activation"),
+        "joint_state": L["body"].GetOutputPort("joint_state"),
+        "desired_acceleration": L["supraspinal"].GetOutputPort("desired_acceleration"),
+        "target": L["supraspinal"].GetOutputPort("target"),
+        "desired_torque": L["supraspinal"].GetOutputPort("desired_torque"),
+        "muscle_torque": L["muscles"].GetOutputPort("joint_torque"),
+        "descending_command": L["supraspinal"].GetOutputPort("descending_command"),
+        "stimulation": L["spinal"].GetOutputPort("stimulation"),
+        "muscle_force": L["muscles"].GetOutputPort("force"),
+        "activation": L["muscles"].GetOutputPort("activation"),
     }, period if log_period is None else log_period)
     diagram = builder.Build()
     diagram.set_name("fixed_trunk_walker")
     return FixedTrunkDiagram(diagram, body, body.plant, core.muscles, core.reflex, core.planner, core.inv_mus, core.estimate,
-                             loggers, period, trunk_height, core.torque_lead, core.inv_dyn, core.dist)
+                             loggers, period, trunk_height, core.torque_lead, core.inv_dyn, core.dist, L)
 
 
 @dataclass
@@ -323,6 +503,8 @@ class WalkerDiagram:
     period: float
     #: the :class:`walker.body.perturbation.PushPulse` on the trunk (``build_walker(push=True)``), else None
     push: object = None
+    #: the layer sub-diagrams (:data:`LAYERS`: name -> diagram) with their named ports
+    layers: dict = None
 
     def initialize(self, context, *, reflex_filters: str = "as_built", forward_speed: float | None = None,
                    udot_start: str = "zero"):
@@ -414,80 +596,50 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
     x0 = state_estimate_initial(state_estimate_start)
 
     builder = DiagramBuilder()
-    body = body_mod.add_body(builder, time_step=period, fixed_trunk=False, ground=True, contact_approximation=contact_solver,
-                             ground_shape=ground)
-    core = _add_core(builder, body, period, muscle_substeps=muscle_substeps, force_distribution=force_distribution,
-                     state_estimate_tau=STATE_ESTIMATE_TAU, state_estimate_x0=x0,
-                     distribution_iterations=distribution_iterations)
-    vest = add_vestibular(builder, body, period)
-    builder.Connect(vest.world_sensors, core.inv_dyn.GetInputPort("base_state"))
-    contact = builder.AddNamedSystem("contact_sensor", ContactSensor(body))
-    builder.Connect(body.plant.get_state_output_port(), contact.GetInputPort("state"))
-    fsm = builder.AddNamedSystem("gait_state_machine", GaitStateMachine(period, STEP_DURATION if step_duration is None else step_duration,
-                                                                         double_support))
-    builder.Connect(contact.GetOutputPort("contact"), fsm.GetInputPort("contact"))
-    balance = builder.AddNamedSystem("balance_control", BalanceControl(period, params=params))
-    builder.Connect(vest.body_sensors, balance.GetInputPort("body_sensors"))
-    builder.Connect(fsm.GetOutputPort("left_stance"), balance.GetInputPort("left_stance"))
-    builder.Connect(fsm.GetOutputPort("early"), balance.GetInputPort("early"))
-    builder.Connect(balance.GetOutputPort("target"), core.planner.GetInputPort("target"))
-    builder.Connect(fsm.GetOutputPort("phase"), core.planner.GetInputPort("phase"))
-    builder.Connect(fsm.GetOutputPort("swing_mask"), core.planner.GetInputPort("swing_mask"))
-
-    stance = {}
-    for leg in ("left", "right"):
-        stance[leg] = add_stance_reflexes(
-            builder, leg, period, muscle_force=core.signals["force"],
-            fiber_length=core.signals["fiber_length"], body_sensors=vest.body_sensors,
-            swing_stimulation=core.reflex.GetOutputPort("stimulation"), params=params,
-        )
-    selector = builder.AddNamedSystem("leg_selector", LegSelector())
-    builder.Connect(stance["left"].GetOutputPort("stimulation"), selector.GetInputPort("stance_stimulation_left"))
-    builder.Connect(stance["right"].GetOutputPort("stimulation"), selector.GetInputPort("stance_stimulation_right"))
-    builder.Connect(core.reflex.GetOutputPort("stimulation"), selector.GetInputPort("swing_stimulation"))
-    builder.Connect(fsm.GetOutputPort("left_stance"), selector.GetInputPort("left_stance"))
-    builder.Connect(fsm.GetOutputPort("trailing_stance"), selector.GetInputPort("trailing_stance"))
-    builder.Connect(selector.GetOutputPort("stimulation"), core.muscles.GetInputPort("stimulation"))
-
+    fsm = GaitStateMachine(period, STEP_DURATION if step_duration is None else step_duration, double_support)
+    balance = BalanceControl(period, params=params)
+    L, body, core, pulse = _add_layers(builder, period, fixed_trunk=False, contact_solver=contact_solver, ground=ground,
+                                       push=push, muscle_substeps=muscle_substeps, force_distribution=force_distribution,
+                                       state_estimate_x0=x0, distribution_iterations=distribution_iterations, fsm=fsm,
+                                       balance=balance, params=params)
     loggers = _log(builder, {
-        "plant_state": body.plant.get_state_output_port(),
-        "contact": contact.GetOutputPort("contact"),
-        "fsm_state": fsm.GetOutputPort("state"),
-        "target": balance.GetOutputPort("target"),
-        "desired_acceleration": core.planner.GetOutputPort("desired_acceleration"),
-        "stimulation": selector.GetOutputPort("stimulation"),
-        "muscle_force": core.signals["force"],
-        "body_sensors": vest.body_sensors,
+        "plant_state": L["body"].GetOutputPort("plant_state"),
+        "contact": L["sensors"].GetOutputPort("contact"),
+        "fsm_state": L["supraspinal"].GetOutputPort("fsm_state"),
+        "target": L["supraspinal"].GetOutputPort("target"),
+        "desired_acceleration": L["supraspinal"].GetOutputPort("desired_acceleration"),
+        "stimulation": L["spinal"].GetOutputPort("stimulation"),
+        "muscle_force": L["muscles"].GetOutputPort("force"),
+        "body_sensors": L["sensors"].GetOutputPort("body_sensors"),
     }, period if log_period is None else log_period)
-    pulse = None
-    if push:
-        pulse = builder.AddNamedSystem("push", PushPulse(body.trunk.index(), period))
-        builder.Connect(pulse.GetOutputPort("spatial_force"), body.plant.get_applied_spatial_force_input_port())
     diagram = builder.Build()
     diagram.set_name("walker")
-    return WalkerDiagram(diagram, body, body.plant, core, fsm, balance, loggers, period, pulse)
+    return WalkerDiagram(diagram, body, body.plant, core, fsm, balance, loggers, period, pulse, L)
 
 
 def write_diagrams(out_dir) -> list:
-    """Write Graphviz renderings of every diagram into ``out_dir``: ``NAME.dot`` and ``NAME.svg``.
+    """Write Graphviz renderings of every diagram into ``out_dir``: ``NAME.dot`` / ``NAME.svg`` show
+    the layers (:data:`LAYERS`) with their named ports and the signals between them,
+    ``NAME_blocks.dot`` / ``.svg`` also the blocks inside each layer.
 
     The ``.svg`` needs Graphviz's ``dot`` (Debian package ``graphviz``).
     """
+    exe = shutil.which("dot")
+    if exe is None:
+        raise RuntimeError("Graphviz 'dot' not found: install it (apt-get install graphviz) to render .svg files")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     q0 = initial_joint_angles()
     sched = MovementSchedule([0.0], [0.5], [q0], np.ones(N_JOINTS))
     diagrams = {"fixed_trunk": build_fixed_trunk(sched).diagram, "walking": build_walker().diagram}
     written = []
-    for name, diagram in diagrams.items():
-        dot = diagram.GetGraphvizString(max_depth=1, options={"plant/split": "I/O"})
-        p = out / f"{name}.dot"
-        p.write_text(dot)
-        written.append(p)
-        exe = shutil.which("dot")
-        if exe is None:
-            raise RuntimeError("Graphviz 'dot' not found: install it (apt-get install graphviz) to render .svg files")
-        svg = out / f"{name}.svg"
-        subprocess.run([exe, "-Tsvg", str(p), "-o", str(svg)], check=True)
-        written.append(svg)
+    for base, diagram in diagrams.items():
+        for name, depth in ((base, 1), (f"{base}_blocks", 2)):
+            dot = diagram.GetGraphvizString(max_depth=depth, options={"plant/split": "I/O"})
+            p = out / f"{name}.dot"
+            p.write_text(dot)
+            written.append(p)
+            svg = out / f"{name}.svg"
+            subprocess.run([exe, "-Tsvg", str(p), "-o", str(svg)], check=True)
+            written.append(svg)
     return written

@@ -278,7 +278,8 @@ class VestibularSubsystems:
 
 
 def add_vestibular(
-    builder: DiagramBuilder, body: Body, period: float, *, rate_filter_start: str = "as_built", name: str = "vestibular"
+    builder: DiagramBuilder, body: Body, period: float, *, rate_filter_start: str = "as_built", name: str = "vestibular",
+    state: OutputPort | None = None,
 ) -> VestibularSubsystems:
     """Add :class:`Vestibular` with its filters, fed by ``body.plant``'s state (MODEL_SPEC §2.10).
 
@@ -297,6 +298,8 @@ def add_vestibular(
             TrunkRot/0.015 ≈ −11 rad/s for the pitch, the reference start-up spike, §2.9);
             ``"settled"`` -- DER states at the initial angles of ``init_sensor_body`` (no spike).
         name: prefix of the added subsystems' names.
+        state: the plant-state output port in ``builder`` to read (default ``body.plant``'s own,
+            when the plant is in ``builder``; a layer sub-diagram passes its exported input on).
     """
     _require_floating(body, "add_vestibular")
     if rate_filter_start not in ("as_built", "settled"):
@@ -317,7 +320,7 @@ def add_vestibular(
     lpf_world = low_pass_filter(SENSOR_TAU, N_WORLD, period, init_world)
     lpf_world.set_name(f"{name}_world_sensors_lpf_0.01s")
     builder.AddSystem(lpf_world)
-    builder.Connect(body.plant.get_state_output_port(), vest.state_port)
+    builder.Connect(body.plant.get_state_output_port() if state is None else state, vest.state_port)
 
     def select(first, size, what):
         M = np.zeros((size, N_BODY_RAW + N_WORLD))
