@@ -100,7 +100,8 @@ def measure(objective, scenarios, workers: int, timeout: float) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="benchmarks/results/tuning.json")
-    ap.add_argument("--objective", default="reach", help="reach (1-s sinusoid, default), walking or quadratic")
+    ap.add_argument("--objective", default="reach", help="reach (1-s sinusoid, default), walking, or an objective by import path, e.g. "
+                                                        "tests.tuning_objectives:QuadraticObjective (run from the repository root)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a base-scenario field")
     ap.add_argument("--candidates", type=int, default=None, help="default: 16 (the paper's population) for walking, else 24")
     ap.add_argument("--param-set", default=None, help="walking: the parameter set the candidates start from "

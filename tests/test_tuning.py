@@ -16,9 +16,11 @@ import pytest
 from walker import cli
 from walker.model.scenario import load_scenario
 from walker.studies.walking import WalkResult
-from walker.tuning.objectives import (C0, MARKERS, QUADRATIC_OPTIMUM, QuadraticObjective, QuadraticScenario, ReachObjective,
-                               WalkingObjective, WalkingCost, d_steady, mean_stride, paper_cost)
+from walker.tuning.objectives import (C0, MARKERS, OBJECTIVES, ReachObjective, WalkingObjective, WalkingCost, d_steady,
+                                     mean_stride, paper_cost)
 from walker.tuning.run import ParameterSpace, TuningError, read_evaluations, tune
+
+from .tuning_objectives import QUADRATIC, QUADRATIC_OPTIMUM, QuadraticObjective, QuadraticScenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -180,7 +182,7 @@ def _rows(out):
 
 
 def test_cma_on_quadratic_converges_to_the_known_optimum_and_writes_its_outputs(tmp_path):
-    res = tune(tmp_path / "q", "quadratic", generations=70, seed=3, workers=0, log=None)
+    res = tune(tmp_path / "q", QUADRATIC, generations=70, seed=3, workers=0, log=None)
     for k, v in QUADRATIC_OPTIMUM.items():
         assert res.best_params[k] == pytest.approx(v, abs=2e-3), k
     assert res.best_cost < 1e-4  # J(optimum) = 0
@@ -197,9 +199,9 @@ def test_cma_on_quadratic_converges_to_the_known_optimum_and_writes_its_outputs(
 
 
 def test_same_seed_same_run_serial_or_parallel(tmp_path):
-    a = tune(tmp_path / "a", "quadratic", generations=4, seed=7, workers=0, log=None, plot=False)
-    b = tune(tmp_path / "b", "quadratic", generations=4, seed=7, workers=2, log=None, plot=False)
-    tune(tmp_path / "c", "quadratic", generations=4, seed=8, workers=0, log=None, plot=False)
+    a = tune(tmp_path / "a", QUADRATIC, generations=4, seed=7, workers=0, log=None, plot=False)
+    b = tune(tmp_path / "b", QUADRATIC, generations=4, seed=7, workers=2, log=None, plot=False)
+    tune(tmp_path / "c", QUADRATIC, generations=4, seed=8, workers=0, log=None, plot=False)
     assert _rows(tmp_path / "a") == _rows(tmp_path / "b") != _rows(tmp_path / "c")
     assert a.best_params == b.best_params
 
@@ -215,7 +217,7 @@ def _keys(out):
 
 def test_resume_after_an_interruption_repeats_no_evaluation(tmp_path):
     kw = dict(generations=5, seed=11, log=None, plot=False)
-    ref = tune(tmp_path / "ref", "quadratic", workers=0, **kw)
+    ref = tune(tmp_path / "ref", QUADRATIC, workers=0, **kw)
     seen = []
 
     def hook(rec):
@@ -224,13 +226,13 @@ def test_resume_after_an_interruption_repeats_no_evaluation(tmp_path):
             raise _Kill
 
     with pytest.raises(_Kill):
-        tune(tmp_path / "run", "quadratic", workers=2, on_evaluation=hook, **kw)
+        tune(tmp_path / "run", QUADRATIC, workers=2, on_evaluation=hook, **kw)
     first = set(_keys(tmp_path / "run"))
     assert len(first) == 13 and max(first)[0] == 2
     with pytest.raises(TuningError, match="--resume"):
-        tune(tmp_path / "run", "quadratic", workers=0, **kw)
+        tune(tmp_path / "run", QUADRATIC, workers=0, **kw)
     again = []
-    res = tune(tmp_path / "run", "quadratic", workers=0, resume=True, on_evaluation=lambda r: again.append(
+    res = tune(tmp_path / "run", QUADRATIC, workers=0, resume=True, on_evaluation=lambda r: again.append(
         (r["generation"], r["index"])), **kw)
     assert not first & set(again)
     keys = _keys(tmp_path / "run")
@@ -238,14 +240,14 @@ def test_resume_after_an_interruption_repeats_no_evaluation(tmp_path):
     assert _rows(tmp_path / "run") == _rows(tmp_path / "ref")
     assert (res.best_cost, res.best_params, res.best_key) == (ref.best_cost, ref.best_params, ref.best_key)
     # resuming a finished run with a larger budget continues it; with other settings it refuses
-    more = tune(tmp_path / "run", "quadratic", workers=0, resume=True, **{**kw, "generations": 6})
+    more = tune(tmp_path / "run", QUADRATIC, workers=0, resume=True, **{**kw, "generations": 6})
     assert more.generations == 6 and len(_keys(tmp_path / "run")) == 48
     with pytest.raises(TuningError, match="seed"):
-        tune(tmp_path / "run", "quadratic", workers=0, resume=True, **{**kw, "seed": 12})
+        tune(tmp_path / "run", QUADRATIC, workers=0, resume=True, **{**kw, "seed": 12})
 
 
 def test_resume_after_sigkill_of_the_cli_process(tmp_path):
-    args = ["--objective", "quadratic", "--generations", "5", "--seed", "5", "--set", "delay_s=0.04", "--workers", "1"]
+    args = ["--objective", QUADRATIC, "--generations", "5", "--seed", "5", "--set", "delay_s=0.04", "--workers", "1"]
     run, ref = tmp_path / "run", tmp_path / "ref"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     p = subprocess.Popen([sys.executable, "-m", "walker.cli", "tune", *args, "--out", str(run)], env=env, cwd=tmp_path,
@@ -273,7 +275,7 @@ def test_resume_after_sigkill_of_the_cli_process(tmp_path):
 
 # ------------------------------------------------------------------ faults
 def _first_generation_x_a(tmp_path, seed):
-    tune(tmp_path / "probe", "quadratic", generations=1, seed=seed, workers=0, log=None, plot=False)
+    tune(tmp_path / "probe", QUADRATIC, generations=1, seed=seed, workers=0, log=None, plot=False)
     return sorted((r["params"]["x.a"], r["index"]) for r in read_evaluations(tmp_path / "probe"))
 
 
@@ -282,7 +284,7 @@ def _first_generation_x_a(tmp_path, seed):
 def test_a_failing_candidate_gets_the_fall_cost_in_process(tmp_path, mode, error):
     xa = _first_generation_x_a(tmp_path, 2)
     thr = 0.5 * (xa[-1][0] + xa[-2][0])  # only the largest x.a of generation 1 fails
-    res = tune(tmp_path / "f", "quadratic", overrides=[f"faults.mode={mode}", f"faults.x_a_above={thr}"], generations=3,
+    res = tune(tmp_path / "f", QUADRATIC, overrides=[f"faults.mode={mode}", f"faults.x_a_above={thr}"], generations=3,
                seed=2, workers=0, timeout=0.5, log=None, plot=False)
     recs = {(r["generation"], r["index"]): r for r in read_evaluations(tmp_path / "f")}
     bad = recs[(1, xa[-1][1])]
@@ -295,7 +297,7 @@ def test_a_worker_that_dies_or_freezes_gets_the_fall_cost_and_the_run_finishes(t
     thr = 0.5 * (xa[-1][0] + xa[-2][0])
     for mode, error in (("exit", "worker process died (exit code 3)"), ("freeze", "EvaluationTimeout: no result")):
         out = tmp_path / mode
-        res = tune(out, "quadratic", overrides=[f"faults.mode={mode}", f"faults.x_a_above={thr}"], generations=2, seed=4,
+        res = tune(out, QUADRATIC, overrides=[f"faults.mode={mode}", f"faults.x_a_above={thr}"], generations=2, seed=4,
                    workers=2, timeout=0.5, grace_s=1.0, log=None, plot=False)
         recs = {(r["generation"], r["index"]): r for r in read_evaluations(out)}
         assert len(recs) == res.evaluations == 16 and max(Counter(_keys(out)).values()) == 1
@@ -307,7 +309,7 @@ def test_a_worker_that_dies_or_freezes_gets_the_fall_cost_and_the_run_finishes(t
 # ------------------------------------------------------------------ Dask
 def test_dask_backend_on_a_local_cluster_gives_the_same_run(tmp_path):
     distributed = pytest.importorskip("distributed")
-    tune(tmp_path / "local", "quadratic", generations=3, seed=9, workers=0, log=None, plot=False)
+    tune(tmp_path / "local", QUADRATIC, generations=3, seed=9, workers=0, log=None, plot=False)
     xa = _first_generation_x_a(tmp_path, 9)
     thr = 0.5 * (xa[-1][0] + xa[-2][0])
     import dask
@@ -317,10 +319,10 @@ def test_dask_backend_on_a_local_cluster_gives_the_same_run(tmp_path):
             distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                      dashboard_address=None, silence_logs=40) as cluster:
         t0 = time.monotonic()
-        res = tune(tmp_path / "dask", "quadratic", generations=3, seed=9, scheduler=cluster.scheduler_address,
+        res = tune(tmp_path / "dask", QUADRATIC, generations=3, seed=9, scheduler=cluster.scheduler_address,
                    timeout=30, log=None, plot=False)
         # a candidate that kills every worker it runs on: Dask gives up on it (KilledWorker), the run goes on
-        crash = tune(tmp_path / "crash", "quadratic", overrides=["faults.mode=exit", f"faults.x_a_above={thr}"],
+        crash = tune(tmp_path / "crash", QUADRATIC, overrides=["faults.mode=exit", f"faults.x_a_above={thr}"],
                      generations=1, seed=9, scheduler=cluster.scheduler_address, timeout=30, log=None, plot=False)
         assert time.monotonic() - t0 < 60
     assert _rows(tmp_path / "dask") == _rows(tmp_path / "local")
@@ -352,7 +354,7 @@ def test_reach_objective_evaluates_a_short_sinusoid():
     (["--sigma", "2"], "need 0 < sigma <= 1"),
 ])
 def test_cli_errors_name_the_parameter_and_the_allowed_range(tmp_path, capsys, argv, message):
-    assert cli.main(["tune", "--objective", "quadratic", "--out", str(tmp_path / "o"), "--workers", "0", *argv]) == 2
+    assert cli.main(["tune", "--objective", QUADRATIC, "--out", str(tmp_path / "o"), "--workers", "0", *argv]) == 2
     err = capsys.readouterr().err
     assert err.startswith("walker tune: error: ") and message in err, err
     assert not (tmp_path / "o").exists()
@@ -361,10 +363,10 @@ def test_cli_errors_name_the_parameter_and_the_allowed_range(tmp_path, capsys, a
 def test_cli_resume_without_a_run_and_an_unusable_out_are_clear_errors(tmp_path, capsys):
     empty = tmp_path / "empty"
     empty.mkdir()
-    assert cli.main(["tune", "--objective", "quadratic", "--out", str(empty), "--workers", "0", "--resume"]) == 2
+    assert cli.main(["tune", "--objective", QUADRATIC, "--out", str(empty), "--workers", "0", "--resume"]) == 2
     assert "--resume: " in capsys.readouterr().err and not any(empty.iterdir())
     (tmp_path / "file").write_text("not a folder")
-    assert cli.main(["tune", "--objective", "quadratic", "--out", str(tmp_path / "file" / "run"), "--workers", "0"]) == 2
+    assert cli.main(["tune", "--objective", QUADRATIC, "--out", str(tmp_path / "file" / "run"), "--workers", "0"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("walker tune: error: --out ") and "is not a folder" in err, err
 
@@ -372,10 +374,10 @@ def test_cli_resume_without_a_run_and_an_unusable_out_are_clear_errors(tmp_path,
 def test_cli_list_and_dask_error_without_scheduler(tmp_path, capsys, monkeypatch):
     pytest.importorskip("distributed")
     monkeypatch.setattr("walker.tuning.backends.DASK_CONNECT_TIMEOUT_S", 0.5)
-    assert cli.main(["tune", "--objective", "quadratic", "--list"]) == 0
+    assert cli.main(["tune", "--objective", QUADRATIC, "--list"]) == 0
     out = capsys.readouterr().out
     assert "x.a" in out and "[-5, 5]" in out and "groups:" in out
-    rc = cli.main(["tune", "--objective", "quadratic", "--out", str(tmp_path / "d"), "--scheduler", "tcp://127.0.0.1:1",
+    rc = cli.main(["tune", "--objective", QUADRATIC, "--out", str(tmp_path / "d"), "--scheduler", "tcp://127.0.0.1:1",
                    "--generations", "1"])
     assert rc == 2 and "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in capsys.readouterr().err
     assert not (tmp_path / "d").exists()
@@ -397,3 +399,26 @@ def test_screen_walks_the_candidates_below_the_bound(tmp_path, capsys):
     assert screen.main(["--runs", str(run), "--duration", "0.1", "--workers", "1"]) == 0
     lines = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
     assert len(lines) == 1 and lines[0]["run"] == "run-a" and lines[0]["fell"] is False and lines[0]["t"] == 0.1
+
+
+def test_objectives_by_name_or_import_path_and_the_help_lists_only_the_real_ones(tmp_path, capsys):
+    from walker.tuning.objectives import get_objective, objective_class, objective_spec
+
+    assert set(OBJECTIVES) == {"walking", "reach"}  # the fault-injecting bowl is a test fixture, not an objective
+    assert objective_class(QUADRATIC) is QuadraticObjective and objective_class("walking") is WalkingObjective
+    assert objective_spec(QuadraticObjective()) == QUADRATIC and objective_spec(get_objective("reach")) == "reach"
+    for spec, message in (("quadratic", "unknown objective 'quadratic': choose one of walking, reach"),
+                          ("tests.nowhere:Q", "cannot import module 'tests.nowhere'"),
+                          ("tests.tuning_objectives:Nope", "has no 'Nope'"),
+                          ("tests.tuning_objectives:QuadraticScenario", "is not a subclass of")):
+        assert cli.main(["tune", "--objective", spec, "--out", str(tmp_path / "o"), "--workers", "0"]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("walker tune: error: ") and message in err, err
+    with pytest.raises(SystemExit):
+        cli.main(["tune", "--help"])
+    help_text = " ".join(capsys.readouterr().out.split())
+    assert "walking, reach (default: walking)" in help_text and "quadratic" not in help_text
+    # a run of an objective given by import path stores the path, so that --resume finds it again
+    tune(tmp_path / "r", QUADRATIC, generations=1, seed=1, workers=0, log=None, plot=False)
+    assert json.loads((tmp_path / "r" / "run.json").read_text())["objective"] == QUADRATIC
+    assert tune(tmp_path / "r", None, generations=2, workers=0, resume=True, log=None, plot=False).generations == 2

@@ -19,10 +19,12 @@ def add_parser(subparsers) -> None:
     """Add ``walker tune`` to the ``walker`` command's subparsers."""
     p = subparsers.add_parser(
         "tune", help="CMA-ES tuning of the controller (paper eq. 22-23), parallel and resumable",
-        description="CMA-ES tuning with the paper's cost (or a test objective). Every generation is checkpointed in "
+        description="CMA-ES tuning with the paper's cost (or another objective). Every generation is checkpointed in "
                     "--out; --resume continues a killed run without repeating finished evaluations.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--objective", choices=tuple(OBJECTIVES), default=None, help="what to minimise (default: walking)")
+    p.add_argument("--objective", default=None, metavar="NAME",
+                   help=f"what to minimise: {', '.join(OBJECTIVES)} (default: walking), or another "
+                        "walker.tuning.objectives.Objective subclass by import path package.module:Class")
     p.add_argument("--scenario", help="YAML base scenario of the objective's schema (default: its defaults)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a base-scenario field")
     p.add_argument("--params", nargs="+", metavar="NAME", help="fields, prefixes or groups to tune (default: the objective's)")

@@ -1,4 +1,4 @@
-"""What ``walker tune`` minimises: the paper's walking cost and two cheap objectives.
+"""What ``walker tune`` minimises: the paper's walking cost and a cheap reaching objective.
 
 An :class:`Objective` knows its scenario schema (a typed dataclass of
 :mod:`walker.model.scenario`), its named parameter groups and how to evaluate one scenario::
@@ -7,15 +7,15 @@ An :class:`Objective` knows its scenario schema (a typed dataclass of
 
 It is pickled to every worker together with a plain scenario instance, so it holds
 nothing but its (typed, YAML-able) cost configuration ``objective.config``. The
-registry :data:`OBJECTIVES` maps a name to its class:
+registry :data:`OBJECTIVES` maps a name to its class (any other :class:`Objective` subclass is
+named by its import path ``package.module:Class``, :func:`objective_class`; the tests' analytic
+objective with scripted faults is ``tests.tuning_objectives:QuadraticObjective``):
 
 * ``walking`` (:class:`WalkingObjective`) -- paper eq. 22-23, on
   ``walker.studies.walking`` (imported lazily; its contract is in the class docstring);
 * ``reach`` (:class:`ReachObjective`) -- nRMSE of a short fixed-trunk reaching study
   (:mod:`walker.studies.reaching`): a real Drake simulation of about a second, for tests
-  and throughput benchmarks;
-* ``quadratic`` (:class:`QuadraticObjective`) -- an analytic bowl with a known optimum and
-  scripted faults (raise, NaN, hang, freeze, worker exit), no Drake.
+  and throughput benchmarks.
 
 The paper's cost (Ramadan et al. 2022, "Parameters and tuning", eq. 22)
 
@@ -29,9 +29,8 @@ is :func:`d_steady`. Every failed evaluation (exception, NaN cost, time limit, d
 gets :attr:`Objective.fail_cost` = 2c₀, the cost of a fall at x = 0.
 """
 
+import importlib
 import math
-import os
-import time
 from dataclasses import dataclass
 from dataclasses import field as dc_field
 
@@ -191,78 +190,6 @@ class Objective:
 
     def __repr__(self):
         return f"{type(self).__name__}({self.config!r})"
-
-
-# ------------------------------------------------------------------ quadratic (analytic)
-#: the optimum of :class:`QuadraticObjective` and the curvature of each coordinate
-QUADRATIC_OPTIMUM = {"x.a": 1.0, "x.b": -2.0, "x.c": 0.5, "y.a": 3.0, "y.b": -0.75}
-QUADRATIC_WEIGHTS = {"x.a": 1.0, "x.b": 4.0, "x.c": 16.0, "y.a": 2.0, "y.b": 8.0}
-
-
-@dataclass
-class QuadraticX:
-    a: float = field(0.0, range=(-5.0, 5.0))
-    b: float = field(0.0, range=(-5.0, 5.0))
-    c: float = field(0.0, range=(-5.0, 5.0))
-
-
-@dataclass
-class QuadraticY:
-    a: float = field(0.0, range=(-5.0, 5.0))
-    b: float = field(0.0, range=(-5.0, 5.0))
-
-
-@dataclass
-class QuadraticFaults:
-    """Scripted failures for tests: ``mode`` happens when ``x.a`` > ``x_a_above``."""
-
-    mode: str = field("none", choices=("none", "raise", "nan", "hang", "freeze", "exit"),
-                      doc="raise: RuntimeError; nan: NaN cost; hang: sleep (a soft time limit interrupts it); "
-                          "freeze: sleep with SIGALRM blocked (only killing the worker ends it); exit: os._exit(3)")
-    x_a_above: float = field(5.0, range=(-5.0, 5.0))
-
-
-@dataclass
-class QuadraticScenario:
-    """Scenario of the analytic test objective (every tunable field bounded to [-5, 5])."""
-
-    x: QuadraticX = field(QuadraticX())
-    y: QuadraticY = field(QuadraticY())
-    delay_s: float = field(0.0, range=(0.0, 600.0), doc="sleep this long per evaluation (throughput tests)")
-    faults: QuadraticFaults = field(QuadraticFaults())
-
-
-class QuadraticObjective(Objective):
-    """J = Σ w_k (v_k − v*_k)², optimum :data:`QUADRATIC_OPTIMUM` (J = 0), no Drake."""
-
-    name = "quadratic"
-    description = "analytic bowl with a known optimum (tests)"
-    groups = {"all": ("x", "y")}
-    default_params = ("x", "y")
-
-    @property
-    def schema(self):
-        return QuadraticScenario
-
-    def evaluate(self, scenario) -> EvalResult:
-        v = {"x.a": scenario.x.a, "x.b": scenario.x.b, "x.c": scenario.x.c, "y.a": scenario.y.a, "y.b": scenario.y.b}
-        if scenario.delay_s:
-            time.sleep(scenario.delay_s)
-        f = scenario.faults
-        if f.mode != "none" and scenario.x.a > f.x_a_above:
-            if f.mode == "raise":
-                raise RuntimeError(f"scripted fault: x.a = {scenario.x.a} > {f.x_a_above}")
-            if f.mode == "nan":
-                return EvalResult(float("nan"))
-            if f.mode == "exit":
-                os._exit(3)
-            if f.mode == "freeze":
-                import signal
-
-                signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
-            time.sleep(1e6)
-        cost = sum(QUADRATIC_WEIGHTS[k] * (v[k] - QUADRATIC_OPTIMUM[k]) ** 2 for k in v)
-        return EvalResult(float(cost), info={"pid": os.getpid()})
 
 
 # ------------------------------------------------------------------ reach (fixed trunk)
@@ -694,23 +621,59 @@ def _need(res, field: str, term: str):
 
 def _walking_module():
     try:
-        from ..studies import walking  # lazy: the quadratic objective's workers never import Drake
+        from ..studies import walking  # lazy: workers of a Drake-free objective never import Drake
     except ImportError as e:
         raise ImportError(f"the walking objective needs walker.studies.walking (WalkScenario, simulate_walk): {e}") from e
     return walking
 
 
 #: name -> Objective class
-OBJECTIVES = {cls.name: cls for cls in (WalkingObjective, ReachObjective, QuadraticObjective)}
+OBJECTIVES = {cls.name: cls for cls in (WalkingObjective, ReachObjective)}
+
+
+def objective_class(spec: str) -> type:
+    """The :class:`Objective` subclass named by ``spec``: a name in :data:`OBJECTIVES` or an
+    import path ``package.module:Class`` (importable in every worker process too: local
+    workers are spawned with this process's ``sys.path``, Dask workers need it installed).
+
+    Raises ``KeyError`` (unknown name), ``ImportError`` (module or class not found) or
+    ``TypeError`` (not an Objective subclass), each naming ``spec``.
+    """
+    if spec in OBJECTIVES:
+        return OBJECTIVES[spec]
+    module, sep, qualname = str(spec).partition(":")
+    if not sep or not module or not qualname:
+        raise KeyError(f"unknown objective {spec!r}: choose one of {', '.join(OBJECTIVES)} or give an import path "
+                       f"package.module:Class")
+    try:
+        obj = importlib.import_module(module)
+    except ImportError as e:
+        raise ImportError(f"objective {spec!r}: cannot import module {module!r}: {e}") from e
+    try:
+        for part in qualname.split("."):
+            obj = getattr(obj, part)
+    except AttributeError:
+        raise ImportError(f"objective {spec!r}: module {module!r} has no {qualname!r}") from None
+    if not (isinstance(obj, type) and issubclass(obj, Objective)):
+        raise TypeError(f"objective {spec!r} is not a subclass of walker.tuning.objectives.Objective")
+    return obj
+
+
+def objective_spec(objective: Objective) -> str:
+    """What names ``objective``'s class for :func:`objective_class` (stored in ``run.json``, so
+    that ``--resume`` finds it again): its registered name, else its import path."""
+    cls = type(objective)
+    if OBJECTIVES.get(cls.name) is cls:
+        return cls.name
+    return f"{cls.__module__}:{cls.__qualname__}"
 
 
 def get_objective(name: str, config=None) -> Objective:
-    if name not in OBJECTIVES:
-        raise KeyError(f"unknown objective {name!r}: choose one of {', '.join(OBJECTIVES)}")
-    return OBJECTIVES[name](config)
+    """An instance of :func:`objective_class` ``(name)`` with cost options ``config``."""
+    return objective_class(name)(config)
 
 
 __all__ = ["C0", "FAIL_COST", "MARKERS", "d_steady", "paper_cost", "mean_stride", "EvalResult",
-           "Objective", "QuadraticObjective", "QuadraticScenario", "QUADRATIC_OPTIMUM", "ReachObjective", "ReachCost",
-           "WalkingObjective", "WalkingCost", "OBJECTIVES", "get_objective", "push_draws", "push_term", "push_force_of_angle",
-           "run_push_trials", "combine_variants", "combine_starts"]
+           "Objective", "ReachObjective", "ReachCost", "WalkingObjective", "WalkingCost", "OBJECTIVES", "get_objective",
+           "objective_class", "objective_spec", "push_draws", "push_term", "push_force_of_angle", "run_push_trials",
+           "combine_variants", "combine_starts"]

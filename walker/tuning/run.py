@@ -2,7 +2,7 @@
 
 ::
 
-    walker tune [--objective walking|reach|quadratic] [--scenario FILE] [--set KEY=VALUE ...]
+    walker tune [--objective walking|reach|module:Class] [--scenario FILE] [--set KEY=VALUE ...]
                 [--params NAME ...] [--bound NAME=LO,HI ...] [--cost KEY=VALUE ...]
                 [--generations N] [--popsize P] [--sigma S] [--seed K]
                 [--workers W | --scheduler tcp://HOST:8786] [--timeout S]
@@ -85,7 +85,7 @@ import numpy as np
 
 from ..model.scenario import ScenarioError, dump_scenario, load_scenario
 from ..studies.reporting import jsonable as _jsonable
-from .objectives import OBJECTIVES, Objective
+from .objectives import Objective, objective_class, objective_spec
 from .space import ParameterSpace, TuningError
 from .backends import DEFAULT_TIMEOUT_S, ProcessBackend, Task, make_backend
 
@@ -207,7 +207,7 @@ class _Setup:
     def to_json(self) -> dict:
         o = self.objective
         return {
-            "objective": o.name,
+            "objective": objective_spec(o),
             "objective_config": dump_scenario(o.config) if o.config is not None else None,
             "base_scenario": dump_scenario(self.space.base),
             "params": self.space.names,
@@ -225,14 +225,16 @@ def _objective_instance(objective, cost):
             raise TuningError("give the cost options in the Objective instance, not as --cost")
         return objective
     try:
-        cls = OBJECTIVES[objective]
-    except KeyError:
-        raise TuningError(f"unknown objective {objective!r}: choose one of {', '.join(OBJECTIVES)}") from None
+        cls = objective_class(objective)
+    except KeyError as e:
+        raise TuningError(e.args[0]) from None
+    except (ImportError, TypeError) as e:
+        raise TuningError(str(e)) from None
     if isinstance(cost, str) and cost.strip():  # stored YAML text
         return cls(load_scenario(cls.Config, cost)) if cls.Config else cls()
     overrides = list(cost or ())
     if overrides and cls.Config is None:
-        raise TuningError(f"objective {objective!r} has no cost options (--cost)")
+        raise TuningError(f"objective {cls.name or objective!r} has no cost options (--cost)")
     try:
         return cls(load_scenario(cls.Config, None, overrides) if cls.Config else None)
     except ScenarioError as e:
@@ -333,7 +335,8 @@ def tune(out_dir, objective="walking", *, scenario=None, overrides=(), params=No
     """Run (or, with ``resume``, continue) a CMA-ES tuning run in ``out_dir``.
 
     Args:
-        objective: a name in :data:`walker.tuning.objectives.OBJECTIVES` or an :class:`Objective`
+        objective: a name in :data:`walker.tuning.objectives.OBJECTIVES`, the import path
+            ``package.module:Class`` of another :class:`Objective` subclass, or an instance
             (None on resume: the stored one).
         scenario: base scenario: a YAML file or text, a schema instance, or None (the schema
             defaults plus ``objective.default_overrides``); ``overrides``: ``"key=value"``.
@@ -400,7 +403,7 @@ def _resolve_run(out: Path, resume, objective, scenario, overrides, params, boun
     else:
         if not resume:
             raise TuningError(f"{out} already holds a tuning run: continue it with --resume or choose another --out")
-        name = objective.name if isinstance(objective, Objective) else objective
+        name = objective_spec(objective) if isinstance(objective, Objective) else objective
         if name is not None and name != stored["objective"]:
             raise TuningError(f"--objective {name} differs from the run in {out} ({stored['objective']})")
         if not isinstance(objective, Objective):
