@@ -143,6 +143,22 @@ def affine3_into(p, R, v, out):
 
 
 @njit(cache=True)
+def joint_rotations_into(R_P, R_PF, axis, q, R_MB, R_WF, R_WM, R_WB):
+    """World orientations across one revolute joint of the chain (the step :func:`chain_kinematics`
+    and the internal model's Newton–Euler pass share): the joint frame ``R_WF = R_P R_PF``, its
+    rotated child frame ``R_WM = R_WF R_axis(q)`` and the child body ``R_WB = R_WM R_MB``
+    (``R_P``: the parent body's world orientation; outputs written in place).
+
+    Only the orientations: the two callers form the positions ``p + R v`` with the terms summed
+    in different orders (``affine3_into`` here, ``add3(p, mat_vec(R, v))`` in the Newton–Euler
+    pass), which round differently in the last bit, so each keeps its own to leave every
+    trajectory bit-identical."""
+    mat3_into(R_P, R_PF, R_WF)
+    mat3_into(R_WF, axis_rotation(axis, q), R_WM)
+    mat3_into(R_WM, R_MB, R_WB)
+
+
+@njit(cache=True)
 def chain_kinematics(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB):
     """World poses of the trunk and of the 8 leg bodies from a floating walker's plant state.
 
@@ -171,10 +187,8 @@ def chain_kinematics(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB):
         for j in range(4):
             k = 4 * leg + j
             b = 1 + k
-            mat3_into(R[parent], R_PF[k], R_WF)
+            joint_rotations_into(R[parent], R_PF[k], axes[k], x[q_index[k]], R_MB[k], R_WF, R_WM, R[b])
             affine3_into(p[parent], R[parent], p_PF[k], p_WF)
-            mat3_into(R_WF, axis_rotation(axes[k], x[q_index[k]]), R_WM)
-            mat3_into(R_WM, R_MB[k], R[b])
             affine3_into(p_WF, R_WM, p_MB[k], p[b])
             parent = b
     w_T = np.empty(3)

@@ -22,10 +22,10 @@ from pydrake.multibody.tree import JointIndex, MultibodyForces
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from ..body.kinematics import (add3, axis_rotation, cross3, mat3_into, mat_t_vec, mat_vec, quaternion_rotation, scale3,
-                               sub3)
+from ..body.kinematics import (add3, cross3, joint_rotations_into, mat3_into, mat_t_vec, mat_vec, quaternion_rotation,
+                               scale3, sub3)
 from ..body.plant import chain_constants
-from ..model.params import N_JOINTS, N_JOINTS_LEG, N_MUSCLES, N_MUSCLES_LEG, muscle_constants, raw
+from ..model.params import MUSCLE_NAMES, N_JOINTS, N_JOINTS_LEG, N_MUSCLES, N_MUSCLES_LEG, muscle_constants, raw
 
 
 @njit(cache=True)
@@ -115,14 +115,14 @@ def leg_inverse_dynamics(x, qdd8, iq, iv, q_index, qd_index, R_PF, p_PF, axes, R
         for j in range(4):
             k = 4 * leg + j
             Rp = Rs[j]
-            mat3_into(Rp, R_PF[k], R_WF)
+            # the chain's forward pass (orientations shared with chain_kinematics; positions in this
+            # pass's own summation order, see joint_rotations_into)
+            joint_rotations_into(Rp, R_PF[k], axes[k], x[q_index[k]], R_MB[k], R_WF, R_WM, Rs[j + 1])
             p_F = add3(pp, mat_vec(Rp, p_PF[k]))
             a = mat_vec(R_WF, axes[k])
             qd, qdd = x[qd_index[k]], qdd8[k]
             w = add3(wp, scale3(a, qd))
             al = add3(add3(alp, cross3(wp, scale3(a, qd))), scale3(a, qdd))
-            mat3_into(R_WF, axis_rotation(axes[k], x[q_index[k]]), R_WM)
-            mat3_into(R_WM, R_MB[k], Rs[j + 1])
             R = Rs[j + 1]
             p = add3(p_F, mat_vec(R_WM, p_MB[k]))
             r1 = sub3(p_F, pp)
@@ -336,7 +336,7 @@ def distribute_forces(tau8, R, iterations):
 
 def distribute_forces_nnls(tau8, R):
     """Non-negative least squares ``min ||R F − τ||, F ≥ 0`` per leg (option, paper ref. 64)."""
-    from scipy.optimize import nnls
+    from scipy.optimize import nnls  # lazy: scipy.optimize (heavy) only for the nnls option
 
     F = np.zeros(N_MUSCLES)
     for leg in range(2):
@@ -354,8 +354,6 @@ AUTHORS_FIXED_ITERATIONS = 15
 def excluded_columns(exclude=()) -> np.ndarray:
     """Column mask (22) of the moment-arm matrix: 0 for the muscles named in ``exclude``
     (short names such as ``"GAS"``, both legs, or full names such as ``"L_GAS"``), 1 otherwise."""
-    from ..model.params import MUSCLE_NAMES
-
     short = [n.split("_", 1)[1] for n in MUSCLE_NAMES]
     mask = np.ones(N_MUSCLES)
     for name in exclude:
