@@ -83,6 +83,7 @@ from .model.params import N_JOINTS, N_MUSCLES, N_MUSCLES_LEG, initial_joint_angl
 from .muscles.mtu import GEOMETRY_SIZE, MuscleBank, _bank_signals, _muscle_state_step, _torque_of, geometry_outputs, mtu_lengths
 from .sensors.contact import ContactSensor, contact_flags_of, sphere_heights_kernel
 from .sensors.filters import lowpass_coefficient
+from .sensors.layout import N_BODY, N_BODY_RAW, N_WORLD, TRUNK_ROT_SAG
 from .sensors.vestibular import RATE_TAU, SENSOR_TAU, Vestibular, raw_sensors
 from .spinal.stance_reflexes import ROW_SIZE, DelayedStanceReflexes, _delayed_stimulation, _push_sensors
 from .spinal.stretch_reflex import S_SW_MAX, S_SW_MIN, StretchReflex, _reflex_filter_step, _reflex_output
@@ -109,7 +110,7 @@ def _layout(parts):
 
 #: the controller state ``c``: name -> (offset, size); the two stance ring buffers follow at the end
 STATE_LAYOUT, _STATE_FIXED = _layout((
-    ("state_estimate", 2 * _NJ), ("trunk_rate_der", 2), ("body_sensors", 13), ("world_sensors", 12),
+    ("state_estimate", 2 * _NJ), ("trunk_rate_der", 2), ("body_sensors", N_BODY), ("world_sensors", N_WORLD),
     ("fsm", 4), ("balance", 2), ("planner", minjerk.STATE_SIZE), ("desired_acceleration", _NJ),
     ("stretch_reflex", 4 * _NM), ("muscles", 2 * _NM),
 ))
@@ -120,8 +121,8 @@ C_STANCE = _STATE_FIXED  # left buffer, then right buffer (each 1 + depth · ROW
 #: block output; the plant's generalized force (nv) is appended at the end
 SIGNAL_LAYOUT, SIGNAL_FIXED = _layout((
     ("contact", 2), ("fsm_state", 1), ("target", 3 * _NJ), ("desired_acceleration", _NJ), ("stimulation", _NM),
-    ("muscle_force", _NM), ("body_sensors", 13),
-    ("joint_state", 2 * _NJ), ("raw_sensors", 23), ("trunk_rate", 2), ("geometry", GEOMETRY_SIZE),
+    ("muscle_force", _NM), ("body_sensors", N_BODY),
+    ("joint_state", 2 * _NJ), ("raw_sensors", N_BODY_RAW + N_WORLD), ("trunk_rate", 2), ("geometry", GEOMETRY_SIZE),
     ("muscle_signals", 5 * _NM), ("desired_torque", _NJ), ("desired_muscle_force", _NM), ("desired_stimulation", _NM),
     ("descending_command", _NM), ("swing_stimulation", _NM), ("stance_stimulation_left", N_MUSCLES_LEG),
     ("stance_stimulation_right", N_MUSCLES_LEG), ("muscle_torque", _NJ), ("limit_torque", _NJ), ("joint_torque", _NJ),
@@ -241,7 +242,7 @@ def fused_signals_into(w, xp, c, cf, ci):
     (hl, hr), (al, ar) = THIGH_ROWS, _FOOT_ROWS
     raw_ = raw_sensors(mat_vec(R_MW, pp[0]), mat_vec(R_MW, v), mat_vec(R_MW, om), R_MT, mat_vec(R_MW, pp[hl]), mat_vec(R_MW, pp[hr]),
                        mat_vec(R_MW, pp[al]), mat_vec(R_MW, pp[ar]))
-    w[W_RAW:W_RAW + 23] = raw_
+    w[W_RAW:W_RAW + N_BODY_RAW + N_WORLD] = raw_
     heights = sphere_heights_kernel(R[al], pp[al], R[ar], pp[ar], points, fc[F_GROUND])
     contact = contact_flags_of(heights, fc[F_RADIUS])
     w[W_CONTACT:W_CONTACT + 2] = contact
@@ -250,7 +251,7 @@ def fused_signals_into(w, xp, c, cf, ci):
     for i in range(2):
         w[W_RATE + i] = (-cinv) * c[C_DER + i] + cinv * raw_[9 + i]
     # filtered sensors: LPF outputs = states
-    w[W_BODY:W_BODY + 13] = c[C_BODY:C_BODY + 13]
+    w[W_BODY:W_BODY + N_BODY] = c[C_BODY:C_BODY + N_BODY]
     # gait state machine outputs
     s = int(c[C_FSM] + 0.5)
     left = s < 2
@@ -280,7 +281,7 @@ def fused_signals_into(w, xp, c, cf, ci):
     # inverse dynamics on the state estimate, base = world sensors
     xc = xc0.copy()
     vdot = np.zeros(xc0.shape[0])
-    _base_state_into(xc, c[C_WORLD:C_WORLD + 12], R_WM_, ic[I_CIQ], ic[I_CIVX])
+    _base_state_into(xc, c[C_WORLD:C_WORLD + N_WORLD], R_WM_, ic[I_CIQ], ic[I_CIVX])
     _scatter_joints(xc, vdot, c[C_EST:C_EST + 2 * _NJ], dacc, cqi, cxvi, cvi)
     tau_d = leg_inverse_dynamics(xc, dacc, ic[I_RIQ], ic[I_RIV], rnea_qi, rnea_qd, rR_PF, rp_PF, raxes, rR_MB,
                                  rp_MB, rmass, rcom, rI, ra_trunk)
@@ -338,14 +339,14 @@ def fused_update_into(cn, t, c, w, vdot_plant, cf, ci):
     # vestibular filters: DER (u = raw pitch, roll), body LPF (u = [raw body 11, DER 2]), world LPF (u = raw world 12)
     a, b = fc[F_A_DER], fc[F_B_DER]
     for i in range(2):
-        cn[C_DER + i] = a * c[C_DER + i] + b * w[W_RAW + 9 + i]
+        cn[C_DER + i] = a * c[C_DER + i] + b * w[W_RAW + TRUNK_ROT_SAG + i]
     a, b = fc[F_A_SEN], fc[F_B_SEN]
-    for i in range(11):
+    for i in range(N_BODY_RAW):
         cn[C_BODY + i] = a * c[C_BODY + i] + b * w[W_RAW + i]
     for i in range(2):
-        cn[C_BODY + 11 + i] = a * c[C_BODY + 11 + i] + b * w[W_RATE + i]
-    for i in range(12):
-        cn[C_WORLD + i] = a * c[C_WORLD + i] + b * w[W_RAW + 11 + i]
+        cn[C_BODY + N_BODY_RAW + i] = a * c[C_BODY + N_BODY_RAW + i] + b * w[W_RATE + i]
+    for i in range(N_WORLD):
+        cn[C_WORLD + i] = a * c[C_WORLD + i] + b * w[W_RAW + N_BODY_RAW + i]
     # gait state machine (GaitStateMachine._DoUpdate)
     s = int(c[C_FSM] + 0.5)
     t_entry, phase_id = c[C_FSM + 1], c[C_FSM + 2]
@@ -362,7 +363,7 @@ def fused_update_into(cn, t, c, w, vdot_plant, cf, ci):
         cn[C_FSM + 3] = 0.0
     left, early = w[W_LEFT] > 0.5, w[W_EARLY] > 0.5
     # balance control target filters (input: filtered body sensors = LPF state)
-    cn[C_BAL:C_BAL + 2] = _balance_step(c[C_BAL:C_BAL + 2], fc[F_A_BAL], c[C_BODY:C_BODY + 13], left, early, p)
+    cn[C_BAL:C_BAL + 2] = _balance_step(c[C_BAL:C_BAL + 2], fc[F_A_BAL], c[C_BODY:C_BODY + N_BODY], left, early, p)
     # planner (q̈ = MatrixGain selection of the plant's generalized acceleration)
     qdd = np.empty(_NJ)
     for k in range(_NJ):
@@ -380,7 +381,7 @@ def fused_update_into(cn, t, c, w, vdot_plant, cf, ci):
     nb = (c.shape[0] - C_STANCE) // 2
     F = w[_M_F:_M_F + _NM]
     l_ce = w[_M_LCE:_M_LCE + _NM]
-    body = c[C_BODY:C_BODY + 13]
+    body = c[C_BODY:C_BODY + N_BODY]
     empty = t < 0.5 * h
     cn[C_STANCE:C_STANCE + nb] = _push_sensors(c[C_STANCE:C_STANCE + nb], F, l_ce, body, 0, inv_lopt_l, -1.0, empty)
     cn[C_STANCE + nb:C_STANCE + 2 * nb] = _push_sensors(c[C_STANCE + nb:C_STANCE + 2 * nb], F, l_ce, body, _NL,
@@ -488,8 +489,8 @@ class FusedController(LeafSystem):
         """The blocks' default states (each block's own default), ``state_estimate`` at ``state_estimate_x0``."""
         c = np.zeros(self.state_size)
         c[C_EST:C_EST + 2 * _NJ] = state_estimate_x0
-        c[C_BODY:C_BODY + 13] = mat_file("init_sensor_body")
-        c[C_WORLD:C_WORLD + 12] = mat_file("init_sensor_world")
+        c[C_BODY:C_BODY + N_BODY] = mat_file("init_sensor_body")
+        c[C_WORLD:C_WORLD + N_WORLD] = mat_file("init_sensor_world")
         c[C_BAL:C_BAL + 2] = (float(mat_file("init_angle_sag")[0]), float(mat_file("init_angle_lat")[0]))
         c[C_PLAN + minjerk.I_PHASE] = -1.0
         c[C_MUS:C_MUS + 2 * _NM] = self._muscles._initial_state(mtu_lengths(initial_joint_angles()), None)

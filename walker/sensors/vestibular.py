@@ -25,7 +25,7 @@ from ..body.kinematics import FOOT_ROWS, THIGH_ROWS, chain_kinematics, mat3_into
 from ..body.plant import R_WM, Body
 from ..model.params import LEGS, mat_file, raw
 from .filters import filtered_derivative, low_pass_filter
-from .layout import N_BODY, N_BODY_RAW, N_WORLD, TRUNK_ROT_LAT, TRUNK_ROT_SAG
+from .layout import D_LEFT, D_RIGHT, N_BODY, N_BODY_RAW, N_WORLD, TRUNK_ROT_LAT, TRUNK_ROT_SAG, V_HEADING
 
 _FILTERS = raw()["control"]["first_order_filters"]
 
@@ -112,7 +112,7 @@ def body_frame_sensors(p_T, v_T, p_HL, p_HR, p_AL, p_AR) -> np.ndarray:
 @njit(cache=True)
 def raw_sensors(p_T, v_T, w_T, R_MT, p_HL, p_HR, p_AL, p_AR):
     """``[d_L(3), d_R(3), v_h(3), TrunkRot_sag, TrunkRot_lat, p_T(3), v_T(3), ω_T(3), EulerXYZ(3)]`` (23)."""
-    out = np.empty(23)
+    out = np.empty(N_BODY_RAW + N_WORLD)
     dx, dz = p_HR[0] - p_HL[0], p_HR[2] - p_HL[2]
     nrm = np.sqrt(dx * dx + dz * dz)
     zx, zz = dx / nrm, dz / nrm
@@ -124,24 +124,26 @@ def raw_sensors(p_T, v_T, w_T, R_MT, p_HL, p_HR, p_AL, p_AR):
 
     for k, pA in enumerate((p_AL, p_AR)):
         a, b, c = h(p_T[0] - pA[0], p_T[1] - pA[1], p_T[2] - pA[2])
-        out[3 * k], out[3 * k + 1], out[3 * k + 2] = a, b, c
-    out[6], out[7], out[8] = h(v_T[0], v_T[1], v_T[2])
+        d = D_LEFT if k == 0 else D_RIGHT
+        out[d], out[d + 1], out[d + 2] = a, b, c
+    out[V_HEADING], out[V_HEADING + 1], out[V_HEADING + 2] = h(v_T[0], v_T[1], v_T[2])
     # pitch: n = R_h (p_T − mid-hip), n_z := 0
     n0, n1, _ = h(p_T[0] - 0.5 * (p_HL[0] + p_HR[0]), p_T[1] - 0.5 * (p_HL[1] + p_HR[1]), p_T[2] - 0.5 * (p_HL[2] + p_HR[2]))
     nn = np.sqrt(n0 * n0 + n1 * n1)
     ny = min(max(n1 / nn, -1.0), 1.0)
-    out[9] = -(1.0 if n0 >= 0.0 else -1.0) * np.arccos(ny)
+    out[TRUNK_ROT_SAG] = -(1.0 if n0 >= 0.0 else -1.0) * np.arccos(ny)
     m0, m1, m2 = h(p_HR[0] - p_HL[0], p_HR[1] - p_HL[1], p_HR[2] - p_HL[2])
     mm = np.sqrt(m0 * m0 + m1 * m1 + m2 * m2)
     mz = min(max(m2 / mm, -1.0), 1.0)
-    out[10] = -(1.0 if m1 / mm >= 0.0 else -1.0) * np.arccos(mz)
+    out[TRUNK_ROT_LAT] = -(1.0 if m1 / mm >= 0.0 else -1.0) * np.arccos(mz)
+    w0 = N_BODY_RAW  # then the world sensors, in WORLD_SENSOR_NAMES order
     for i in range(3):
-        out[11 + i] = p_T[i]
-        out[14 + i] = v_T[i]
-        out[17 + i] = w_T[i]
-    out[20] = np.arctan2(-R_MT[1, 2], R_MT[2, 2])
-    out[21] = np.arcsin(min(max(R_MT[0, 2], -1.0), 1.0))
-    out[22] = np.arctan2(-R_MT[0, 1], R_MT[0, 0])
+        out[w0 + 0 + i] = p_T[i]
+        out[w0 + 3 + i] = v_T[i]
+        out[w0 + 6 + i] = w_T[i]
+    out[w0 + 9] = np.arctan2(-R_MT[1, 2], R_MT[2, 2])
+    out[w0 + 10] = np.arcsin(min(max(R_MT[0, 2], -1.0), 1.0))
+    out[w0 + 11] = np.arctan2(-R_MT[0, 1], R_MT[0, 0])
     return out
 
 
