@@ -21,7 +21,7 @@ def test_the_checks_of_the_issue():
 
 
 def test_installed_solvers_are_known_ones():
-    s = R.installed_solvers()
+    s = R.available_contact_solvers()
     assert {"sap", "similar", "lagged"} <= set(s) <= set(R.SOLVERS)
 
 

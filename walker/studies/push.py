@@ -604,7 +604,7 @@ def run_push(scn: PushScenario, out_dir, *, workers: int = 1, log=sys.stderr) ->
 def plot_push(path, protocol: dict, paper_N: float, pulse_s: float = 0.2):
     """Trunk path (top view, onset frame) and COM velocity along the push of the largest survived and
     the first failed push of one (onset, direction) protocol."""
-    from .plots import _save, plt
+    from .plots import _save, plt  # lazy: matplotlib (heavy) only where a figure is drawn, not in the workers
 
     fig, ax = plt.subplots(1, 3, figsize=(12, 3.6))
     d = protocol["direction"]
@@ -645,14 +645,27 @@ def scenario_from_args(args, schema=None, prefix: str = "walk."):
     return load_scenario(schema or PushScenario, args.scenario, overrides)
 
 
-def run_cli(args) -> int:
+#: the most worker processes ``--workers`` may ask for
+MAX_WORKERS = 8
+
+
+def cli_scenario(args, command: str, schema=None):
+    """The scenario (:func:`scenario_from_args`) of ``walker COMMAND``, with ``--workers`` checked;
+    None after a clear error on stderr (the caller exits with 2)."""
     try:
-        scn = scenario_from_args(args)
+        scn = scenario_from_args(args, schema)
     except (ScenarioError, ValueError, OSError) as e:
-        print(f"walker push: invalid scenario: {e}", file=sys.stderr)
-        return 2
-    if not 1 <= args.workers <= 8:
-        print(f"walker push: --workers = {args.workers} is out of range: allowed [1, 8]", file=sys.stderr)
+        print(f"walker {command}: invalid scenario: {e}", file=sys.stderr)
+        return None
+    if not 1 <= args.workers <= MAX_WORKERS:
+        print(f"walker {command}: --workers = {args.workers} is out of range: allowed [1, {MAX_WORKERS}]", file=sys.stderr)
+        return None
+    return scn
+
+
+def run_cli(args) -> int:
+    scn = cli_scenario(args, "push")
+    if scn is None:
         return 2
     out = Path(args.out or "runs/push")
     s = run_push(scn, out, workers=args.workers)

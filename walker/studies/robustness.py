@@ -34,20 +34,19 @@ import multiprocessing as mp
 import sys
 import time as _time
 from dataclasses import dataclass
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import numpy as np
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
-from pydrake.systems.framework import DiagramBuilder
 
+from ..body.plant import CONTACT_SOLVERS, available_contact_solvers, drake_version
 from ..model.scenario import ScenarioError, dump_scenario, field, validate
-from .push import PAPER_N, PushScenario, _job, plot_push, scenario_from_args, write_trials_csv
+from .push import PAPER_N, PushScenario, _job, cli_scenario, plot_push, write_trials_csv
 from .push import summarize as push_summary
 from .reporting import jsonable
 from .walking import CONTROLLER_FIELDS, WalkScenario, simulate_walk
 
-SOLVERS = ("tamsi", "sap", "similar", "lagged")
+#: the contact solvers walker knows (:data:`walker.body.plant.CONTACT_SOLVERS`)
+SOLVERS = CONTACT_SOLVERS
 
 
 @dataclass
@@ -78,18 +77,6 @@ class RobustnessScenario:
             raise ScenarioError(f"log_period_s = {self.log_period_s} must be a whole multiple of short_period_s")
 
 
-def installed_solvers() -> list:
-    """The discrete contact solvers this Drake accepts (tried on an empty plant)."""
-    out = []
-    for s in SOLVERS:
-        try:
-            AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3, discrete_contact_approximation=s), DiagramBuilder())
-            out.append(s)
-        except Exception:  # noqa: BLE001 - Drake raises RuntimeError/ValueError for an unknown approximation
-            pass
-    return out
-
-
 def perturbed(walk: WalkScenario, rng: np.random.Generator, size: float) -> tuple:
     """A copy of ``walk`` with every controller parameter times U(1 − size, 1 + size); ``(scenario, factors)``."""
     s = copy.deepcopy(walk)
@@ -118,7 +105,7 @@ def walk_jobs(scn: RobustnessScenario) -> list:
     jobs = [("long_walk_1000s" if scn.long_walk_s == 1000.0 else f"long_walk_{scn.long_walk_s:g}s", variant(scn.long_walk_s), {})]
     for v in scn.initial_speeds_m_s:
         jobs.append((f"initial_speed_{v:g}", variant(scn.check_s, initial_speed_m_s=float(v)), {"initial_speed_m_s": v}))
-    for solver in scn.solvers or installed_solvers():
+    for solver in scn.solvers or available_contact_solvers():
         jobs.append((f"contact_solver_{solver}", variant(scn.check_s, contact_solver=solver), {"contact_solver": solver}))
     jobs.append((f"period_{1e3 * scn.short_period_s:g}ms", variant(scn.check_s, period_s=scn.short_period_s),
                  {"period_s": scn.short_period_s}))
@@ -241,11 +228,7 @@ def _write_summary(scn, out: Path, walks: list, protocols: list, all_names: list
 
 def run_robustness(scn: RobustnessScenario, out_dir, *, workers: int = 2, resume: bool = False, log=sys.stderr) -> dict:
     """Run every check (in ``workers`` processes), appending each result as it finishes; write ``summary.json``."""
-    try:
-        drake_version = version("drake")
-    except PackageNotFoundError:
-        drake_version = None
-
+    drake = drake_version()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     scen_path = out / "scenario.yaml"
@@ -282,7 +265,7 @@ def run_robustness(scn: RobustnessScenario, out_dir, *, workers: int = 2, resume
     all_names = [j[0] for j in walk_jobs(scn)]
 
     def extra_info():
-        return {"drake": drake_version, "python": sys.version.split()[0], "contact_solver_default": scn.walk.contact_solver,
+        return {"drake": drake, "python": sys.version.split()[0], "contact_solver_default": scn.walk.contact_solver,
                 "wall_s_this_run": _time.perf_counter() - wall0, "workers": workers}
 
     def written(kind, r):
@@ -313,13 +296,8 @@ QUICK = ["long_walk_s=2", "check_s=2", "initial_speeds_m_s=[1.15]", "perturbatio
 
 def run_cli(args) -> int:
     args.set = (QUICK if args.quick else []) + list(args.set or [])
-    try:
-        scn = scenario_from_args(args, RobustnessScenario)
-    except (ScenarioError, ValueError, OSError) as e:
-        print(f"walker robustness: invalid scenario: {e}", file=sys.stderr)
-        return 2
-    if not 1 <= args.workers <= 8:
-        print(f"walker robustness: --workers = {args.workers} is out of range: allowed [1, 8]", file=sys.stderr)
+    scn = cli_scenario(args, "robustness", RobustnessScenario)
+    if scn is None:
         return 2
     out = Path(args.out or ("runs/robustness-quick" if args.quick else "runs/robustness"))
     try:
