@@ -10,7 +10,7 @@
     walker robustness [--params NAME] [--workers W] [--quick] [--resume] [--out DIR] [--set key=value ...]
 
 Each command imports its study when it runs (the lazy imports below): a command loads and
-compiles only what it needs, and ``walker --help`` answers quickly.
+compiles only what it needs (the studies, their diagrams and compiled kernels are heavy).
 """
 from __future__ import annotations
 
@@ -18,6 +18,9 @@ import argparse
 import json
 import sys
 from pathlib import Path
+
+from .model.scenario import ScenarioError, load_scenario
+from .tuning.cli import add_parser as add_tune_parser
 
 
 def _out_dir(command: str, path: str) -> Path | None:
@@ -32,8 +35,7 @@ def _out_dir(command: str, path: str) -> Path | None:
 
 
 def _reach(args) -> int:
-    from .model.scenario import ScenarioError, load_scenario
-    from .studies.reaching import ReachScenario, run_study
+    from .studies.reaching import ReachScenario, run_study  # lazy: see the module docstring
 
     overrides = [f"study={args.study}"] + list(args.set or [])
     try:
@@ -51,9 +53,8 @@ def _reach(args) -> int:
 
 
 def _walk(args) -> int:
-    from .model.scenario import ScenarioError, load_scenario
-    from .studies.reporting import jsonable
-    from .studies.walking import WalkScenario, load_params_file, run_walk
+    from .studies.reporting import jsonable  # lazy: see the module docstring
+    from .studies.walking import WalkScenario, load_params_file, run_walk  # lazy: see the module docstring
 
     overrides = []
     try:
@@ -78,7 +79,7 @@ def _walk(args) -> int:
 
 
 def _replay_shot(args) -> int:
-    from .studies.animation import screenshot
+    from .studies.animation import screenshot  # lazy: see the module docstring
 
     run = Path(args.run)
     html = run / "replay.html" if run.is_dir() else run
@@ -116,19 +117,19 @@ def _replay_shot(args) -> int:
 
 
 def _push(args) -> int:
-    from .studies.push import run_cli
+    from .studies.push import run_cli  # lazy: see the module docstring
 
     return run_cli(args)
 
 
 def _robustness(args) -> int:
-    from .studies.robustness import run_cli
+    from .studies.robustness import run_cli  # lazy: see the module docstring
 
     return run_cli(args)
 
 
 def _diagram(args) -> int:
-    from .diagrams import write_diagrams
+    from .diagrams import write_diagrams  # lazy: see the module docstring
 
     for p in write_diagrams(Path(args.out)):
         print(p)
@@ -167,9 +168,7 @@ def main(argv=None) -> int:
     s.add_argument("--out", help="folder of the PNGs (default: the run folder)")
     s.add_argument("--size", default="1280x720", help="window size WIDTHxHEIGHT in pixels (default 1280x720)")
     s.set_defaults(func=_replay_shot)
-    from .tuning.cli import add_parser as add_tune_parser  # CMA-ES tuning: walker/tuning/
-
-    add_tune_parser(sub)
+    add_tune_parser(sub)  # CMA-ES tuning: walker/tuning/
     p = sub.add_parser(
         "push", help="push recovery: largest 0.2-s trunk push survived per direction (paper 'Robustness')",
         description="The paper's push protocol (50 N steps until a fall, then 5 N steps) at several heel strikes of steady "

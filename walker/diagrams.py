@@ -36,7 +36,8 @@ from pydrake.systems.primitives import Adder, ConstantVectorSource, Demultiplexe
 from .body import plant as body_mod
 from .body.perturbation import PushPulse
 from .model.params import N_JOINTS, N_MUSCLES, initial_joint_angles, mat_file, raw
-from .muscles.mtu import SIGNALS, MuscleBank, MuscleTorques, MusculoskeletalGeometry, mtu_lengths
+from .muscles.equilibrium import equilibrium_muscle_state
+from .muscles.mtu import SIGNALS, MuscleBank, MuscleTorques, MusculoskeletalGeometry, moment_arm_matrix, mtu_lengths
 from .sensors.contact import ContactSensor
 from .sensors.filters import filtered_derivative, low_pass_filter
 from .sensors.layout import N_BODY
@@ -49,8 +50,8 @@ from .supraspinal.internal_model import (AUTHORS_FIXED_ITERATIONS, ForceDistribu
                                          distribute_forces)
 from .supraspinal.planner import MinimumJerkPlanner
 from .supraspinal.schedule import MovementSchedule
-from .supraspinal.weighted_distribution import MinimumStimulationDistribution
 from .supraspinal.state_machine import STEP_DURATION, GaitStateMachine
+from .supraspinal.weighted_distribution import MinimumStimulationDistribution
 
 #: LPF time constant of the internal model's state estimate [s] (§1.3 q_delayed, §8 item 1)
 STATE_ESTIMATE_TAU = float(raw()["control"]["first_order_filters"]["q_delayed"]["tau"])
@@ -98,9 +99,6 @@ class FixedTrunkDiagram:
         mc = self.muscles.GetMyMutableContextFromRoot(context)
         self.muscles.set_initial_state(mc, mtu_lengths(q0))
         if muscle_start == "equilibrium":
-            from .muscles.equilibrium import equilibrium_muscle_state
-            from .muscles.mtu import moment_arm_matrix
-
             tau_hold = self.inverse_dynamics.torque(q0, np.zeros(N_JOINTS), np.array([0.0, self.trunk_height, 0.0] + [0.0] * 9),
                                                     np.zeros(N_JOINTS))
             R0 = moment_arm_matrix(q0)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from importlib import metadata
 
 import numpy as np
 from numba import njit
@@ -41,6 +42,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
     CoulombFriction,
+    DiscreteContactApproximation,
     MultibodyPlant,
     MultibodyPlantConfig,
 )
@@ -56,6 +58,7 @@ from ..model.params import (
     joint_limits,
     raw,
 )
+from ..model.scenario import ScenarioError
 from .sdf_gen import CONTACT_POINTS, contact_properties, trunk_spatial_inertia, walker_sdf
 
 #: The discrete contact solvers walker knows (Drake's ``discrete_contact_approximation`` names).
@@ -72,8 +75,6 @@ DEFAULT_CONTACT_SOLVER = "sap"
 
 def drake_version() -> str:
     """The installed Drake's version (``"1.51.1"``), or ``"unknown"``."""
-    from importlib import metadata
-
     try:
         return metadata.version("drake")
     except metadata.PackageNotFoundError:
@@ -83,8 +84,6 @@ def drake_version() -> str:
 def available_contact_solvers() -> tuple[str, ...]:
     """The names of :data:`CONTACT_SOLVERS` that the installed Drake offers (its
     ``DiscreteContactApproximation`` members ``kTamsi``, ``kSap``, …)."""
-    from pydrake.multibody.plant import DiscreteContactApproximation
-
     members = {m.lower() for m in DiscreteContactApproximation.__members__}
     return tuple(s for s in CONTACT_SOLVERS if "k" + s in members)
 
@@ -92,8 +91,6 @@ def available_contact_solvers() -> tuple[str, ...]:
 def check_contact_solver(value: str, key: str = "contact_solver") -> str:
     """``value`` if the installed Drake has that solver, else a :class:`walker.model.scenario.ScenarioError`
     naming ``key``, the value, the solvers this Drake has and its version."""
-    from ..model.scenario import ScenarioError
-
     have = available_contact_solvers()
     if value not in have:
         known = "" if value in CONTACT_SOLVERS else f" (walker knows {', '.join(CONTACT_SOLVERS)})"

@@ -67,6 +67,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from pydrake.multibody.tree import SpatialInertia, UnitInertia
 
 from ..model.params import LEGS, raw
 
@@ -161,8 +162,6 @@ def trunk_spatial_inertia():
     Built with ``skip_validity_check=True`` because ``diag(4, 1, 2.5)`` kg m² breaks the
     triangle inequality; it is what the original Simscape model uses.
     """
-    from pydrake.multibody.tree import SpatialInertia, UnitInertia
-
     tr = raw()["body"]["trunk"]
     m = float(tr["mass_kg"])
     I = np.asarray(tr["inertia_about_com_kgm2_diag_xyz"], dtype=float)

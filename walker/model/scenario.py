@@ -10,6 +10,7 @@ be repeated exactly (``yaml_dump_typed``).
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import typing
@@ -36,8 +37,6 @@ def field(default, *, range=None, choices=None, doc: str = ""):  # noqa: A002 - 
 
 
 def _copy(x):
-    import copy
-
     return copy.deepcopy(x)
 
 

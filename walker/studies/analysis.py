@@ -67,7 +67,7 @@ def path_length(p) -> float:
 
 def pearson(x, y):
     """Pearson R and two-sided p-value (scipy.stats.pearsonr) of two samples."""
-    from scipy.stats import pearsonr
+    from scipy.stats import pearsonr  # lazy: scipy.stats is a heavy import that only this statistic needs
 
     r = pearsonr(np.asarray(x, float), np.asarray(y, float))
     return float(r.statistic), float(r.pvalue)

@@ -27,8 +27,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from pydrake.systems.framework import DiagramBuilder
 
+from ..body.plant import R_WM, add_body, joint_limit_torque, make_controller_plant
+from ..diagrams import STATE_ESTIMATE_TAU
 from ..model.params import DATA_DIR, N_JOINTS, N_JOINTS_LEG, N_MUSCLES, muscle_constants
+from ..muscles.mtu import _muscle_state_step, geometry_outputs, mtu_lengths, muscle_outputs
+from ..sensors.filters import lowpass_coefficient
+from ..spinal.stretch_reflex import REFLEX_FILTER_TAU, StretchReflex, _reflex_filter_step
+from ..supraspinal import minjerk
+from ..supraspinal.internal_model import InverseDynamics, distribute_forces, excluded_columns, inverse_muscle
 
 #: the shipped extract (first 2 s of out1_muscle, out_muscle_b, out_rnd_m40): see :func:`write_extract`
 EXTRACT = DATA_DIR / "authors_fixed_trunk_blocks.npz"
@@ -110,9 +118,6 @@ def body_acceleration(run: RecordedRun, *, with_limits: bool = True) -> np.ndarr
     The trunk is welded, so the left leg does not feel the right leg's motion (held at the
     recorded angles, at rest).
     """
-    from pydrake.systems.framework import DiagramBuilder
-
-    from ..body.plant import add_body, joint_limit_torque
 
     b = DiagramBuilder()
     body = add_body(b, fixed_trunk=True, trunk_position_model=(0.0, 1.5, 0.0), ground=False)
@@ -145,8 +150,6 @@ def _remaining(run: RecordedRun) -> tuple[np.ndarray, np.ndarray]:
 def planner_jerk(run: RecordedRun, targets) -> np.ndarray:
     """Jerk ``6 a₃`` (n, 4) of the online planner (§6.4) at the recorded state, movement ``k``
     aiming at ``targets[k]`` (joint space, at rest), without the 0.03-s freeze (compare outside it)."""
-    from ..supraspinal import minjerk
-
     k, T = _remaining(run)
     tg = np.asarray(targets, float)[np.minimum(k, len(targets) - 1)]
     z = np.zeros_like(tg)
@@ -208,13 +211,6 @@ def muscle_path(run: RecordedRun, *, iterations: int = 6, exclude=(), udot_start
     → :class:`MuscleBank`, whose l_mtu, v_mtu follow the recorded kinematics. The right leg is
     held at its first recorded posture at rest. Returns the torques per sample.
     """
-    from ..body.plant import R_WM, make_controller_plant
-    from ..diagrams import STATE_ESTIMATE_TAU
-    from ..muscles.mtu import _muscle_state_step, geometry_outputs, mtu_lengths, muscle_outputs
-    from ..sensors.filters import lowpass_coefficient
-    from ..spinal.stretch_reflex import REFLEX_FILTER_TAU, StretchReflex, _reflex_filter_step
-    from ..supraspinal.internal_model import InverseDynamics, distribute_forces, excluded_columns, inverse_muscle
-
     if udot_start not in ("zero", "u0"):
         raise ValueError(f"udot_start must be 'zero' or 'u0', got {udot_start!r}")
     t_stop = run.t[-1] if t_end is None else min(t_end, run.t[-1])

@@ -41,6 +41,7 @@ memos of their inputs or scratch contexts that are overwritten before use.
 """
 import concurrent.futures as cf
 import csv
+import dataclasses
 import json
 import multiprocessing as mp
 import sys
@@ -58,7 +59,7 @@ from ..model.scenario import ScenarioError, dump_scenario, field, load_scenario
 from ..sensors.contact import ContactSensor
 from .gait_analysis import MIN_SWING_S, heel_strike_indices, markers_at
 from .reporting import advance_monitored, is_divergence, jsonable
-from .walking import WalkScenario, load_params_file, make_simulator
+from .walking import WalkScenario, load_params_file, make_simulator, walk_simulator
 
 #: the paper's thresholds [N] (largest force survived, 0.2-s pulses at the trunk)
 PAPER_N = {"lateral": 340.0, "medial": 305.0, "forward": 165.0, "backward": 130.0}
@@ -244,10 +245,6 @@ class PushTrials:
         conditions after every step) and return its :class:`~walker.studies.walking.WalkResult`; the
         onsets then follow from where it ended. Only before the first onset. A fall makes every
         onset raise RuntimeError."""
-        import dataclasses
-
-        from .walking import walk_simulator
-
         if self.onsets or self.ctx.get_time() > 0.0:
             raise RuntimeError("PushTrials.walk: only once, before the first onset")
         wall0 = _time.perf_counter()

@@ -37,7 +37,7 @@ from ..body.kinematics import ankle_positions, leg_ik
 from ..diagrams import build_fixed_trunk
 from ..model.params import (DATA_DIR, JOINT_NAMES, JOINTS, MUSCLE_NAMES, N_JOINTS, N_JOINTS_LEG, N_MUSCLES_LEG,
                             initial_joint_angles, joint_limits, muscle_constants)
-from ..model.scenario import dump_scenario, field
+from ..model.scenario import ScenarioError, dump_scenario, field
 from ..muscles.mtu import mtu_lengths
 from ..supraspinal import minjerk
 from ..supraspinal.schedule import MovementSchedule
@@ -156,8 +156,6 @@ class ReachScenario:
     random: RandomTargets = field(RandomTargets())
 
     def check(self):
-        from ..model.scenario import ScenarioError
-
         try:
             parse_exclude(self.distribution_exclude)
         except ValueError as e:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import ctypes
 import math
 import multiprocessing as mp
 import os
@@ -55,8 +56,6 @@ def _time_limit(seconds):
             signal.signal(signal.SIGALRM, old)
         return
     # a worker thread (Dask): raise asynchronously in it; lands at its next Python bytecode
-    import ctypes
-
     tid, lock, state = threading.get_ident(), threading.Lock(), {"done": False}
 
     def _fire():
@@ -308,7 +307,7 @@ class DaskBackend:
 
     def __init__(self, scheduler, timeout=None, grace_s=None, poll_s: float = 1.0):
         try:
-            import distributed
+            import distributed  # lazy: Dask is an optional dependency (the 'dask' extra)
         except ImportError as e:
             raise TuningError("--scheduler needs Dask distributed: pip install 'dask[distributed]' "
                               "(the walker[dask] extra)") from e

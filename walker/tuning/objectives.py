@@ -29,6 +29,7 @@ is :func:`d_steady`. Every failed evaluation (exception, NaN cost, time limit, d
 gets :attr:`Objective.fail_cost` = 2c₀, the cost of a fall at x = 0.
 """
 
+import dataclasses
 import importlib
 import math
 from dataclasses import dataclass
@@ -36,8 +37,10 @@ from dataclasses import field as dc_field
 
 import numpy as np
 
+from ..body.kinematics import ankle_positions
 from ..model.params import PARAM_GROUPS
 from ..model.scenario import ScenarioError, field
+from ..studies import analysis
 from ..studies.gait_analysis import mean_stride
 from ..studies.human_reference import DEFAULT_REFERENCE, REFERENCES, human_reference
 
@@ -218,12 +221,12 @@ class ReachObjective(Objective):
 
     @property
     def schema(self):
-        from ..studies.reaching import ReachScenario  # lazy: Drake only where a reach objective runs
+        from ..studies.reaching import ReachScenario  # lazy: the study (diagrams, compiled kernels) only where it runs
 
         return ReachScenario
 
     def prepare(self) -> None:
-        from ..studies import reaching  # noqa: F401  (lazy, as above: compile and import once per worker)
+        from ..studies import reaching  # noqa: F401  # lazy: as in schema; imported once per worker
 
     def check(self, scenario) -> None:
         if scenario.study not in ("center-out", "sinusoid"):
@@ -231,9 +234,7 @@ class ReachObjective(Objective):
                              f"(--set study=sinusoid)")
 
     def evaluate(self, scenario) -> EvalResult:
-        from ..body.kinematics import ankle_positions
-        from ..studies import analysis
-        from ..studies import reaching as R  # lazy, as above
+        from ..studies import reaching as R  # lazy: as in schema
 
         if scenario.study == "center-out":
             mv = R.center_out_movements(scenario)
@@ -506,8 +507,6 @@ class WalkingObjective(Objective):
         """The cost of ``scenario``: every start × every contact solver (the scenario's own when the
         lists are empty), each walked and, with ``push_trials``, pushed with the draws of
         ``generation`` (:func:`push_draws`); several variants are averaged (:func:`combine_variants`)."""
-        import dataclasses
-
         c = self.config
         draws = push_draws(c, generation) if c.push_trials else []
         starts, solvers = list(c.start_speeds_m_s), list(c.contact_solvers)
@@ -621,7 +620,7 @@ def _need(res, field: str, term: str):
 
 def _walking_module():
     try:
-        from ..studies import walking  # lazy: workers of a Drake-free objective never import Drake
+        from ..studies import walking  # lazy: the walking study (diagrams, compiled kernels) only where it runs
     except ImportError as e:
         raise ImportError(f"the walking objective needs walker.studies.walking (WalkScenario, simulate_walk): {e}") from e
     return walking

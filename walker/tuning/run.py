@@ -78,9 +78,11 @@ import os
 import pickle
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Callable
 
+import cma
 import numpy as np
 
 from ..model.scenario import ScenarioError, dump_scenario, load_scenario
@@ -158,10 +160,10 @@ def write_history(path: Path, history: list) -> None:
 
 
 def plot_convergence(path: Path, history: list, title: str = "") -> None:
-    import matplotlib
+    import matplotlib  # lazy: matplotlib (heavy) only where the convergence plot is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: after choosing the Agg backend
 
     g = [h["generation"] for h in history]
     fig, (a, b) = plt.subplots(2, 1, figsize=(7, 6), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
@@ -301,8 +303,6 @@ def _cma_random(state: dict):
 
 
 def _new_state(setup: _Setup) -> dict:
-    import cma
-
     n = len(setup.space.parameters)
     state = {"version": CHECKPOINT_VERSION, "rng": np.random.RandomState(setup.seed).get_state(), "generation": 0,
              "candidates": None, "history": [], "evaluated": [], "best": None, "evaluations": 0, "stop": None}
@@ -317,8 +317,6 @@ def _new_state(setup: _Setup) -> dict:
 
 @contextlib.contextmanager
 def _quiet_cma():
-    import warnings
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         yield

@@ -35,6 +35,7 @@ import yaml
 
 from ..model.scenario import load_scenario
 from ..studies.gait_analysis import analyse_gait
+from ..studies.robustness import QUICK, RobustnessScenario, run_robustness
 from ..studies.walking import CONTROLLER_FIELDS, WalkScenario, simulate_walk
 
 
@@ -77,8 +78,6 @@ def best(cands: list, top: int) -> list:
 def robustness(job) -> dict:
     """The robustness stage of one candidate: ``job = (run, generation, index, params, cost, out_dir, overrides,
     workers)``; returns the JSON line."""
-    from ..studies.robustness import RobustnessScenario, run_robustness
-
     name, gen, idx, params, cost, out_dir, extra, workers = job
     ov = [f"walk.{k}={v}" for k, v in params.items()] + list(extra)
     scn = load_scenario(RobustnessScenario, None, ov)
@@ -120,8 +119,6 @@ def main(argv=None) -> int:
     if a.robustness:
         if a.top < 1:
             ap.error(f"--top = {a.top} is out of range: allowed >= 1")
-        from ..studies.robustness import QUICK
-
         costs = {}
         for run in a.runs:
             with open(Path(run) / "evaluations.jsonl") as f:
