@@ -1,14 +1,18 @@
 """Every system keeps its per-simulation state in its Context (state or cache), not in attributes:
-two simulators of ONE walking diagram, advanced alternately, give exactly what each gives alone.
+two simulators of ONE walking diagram, advanced alternately, give exactly what each gives alone —
+for the block diagram (:func:`walker.diagrams.build_walker`, every block of every layer) and for the
+fused controller (:func:`walker.fused.build_fused_walker`).
 
 Both simulators run in this process on this machine, so their results must agree bit for bit;
 any state a block kept in a Python attribute (a private plant context, a memo, a filter) would be
 shared by the two and make the interleaved runs differ from the separate ones.
 """
 import numpy as np
+import pytest
 from pydrake.systems.analysis import Simulator
 
 from walker.diagrams import build_walker
+from walker.fused import build_fused_walker
 
 T_END = 0.15  # s: every block updates 150 times
 STEP = 1e-3  # s: one period: each simulator takes one step before the other one's turn
@@ -27,8 +31,9 @@ def _result(wd, sim):
     return wd.plant.GetPositionsAndVelocities(wd.plant.GetMyContextFromRoot(ctx)), logs
 
 
-def test_two_simulators_of_one_diagram_interleaved_equal_separate_runs():
-    wd = build_walker(period=1e-3)
+@pytest.mark.parametrize("build", [build_walker, build_fused_walker], ids=["block_diagram", "fused"])
+def test_two_simulators_of_one_diagram_interleaved_equal_separate_runs(build):
+    wd = build(period=1e-3)
     speeds = (1.3, 0.9)  # different starts, so that shared state would show
     alone = []
     for v in speeds:
