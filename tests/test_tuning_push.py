@@ -10,6 +10,8 @@ from walker.tuning import objectives as O
 from walker.tuning.objectives import (C0, MARKERS, EvalResult, Objective, WalkingCost, WalkingObjective, push_draws,
                                       push_force_of_angle, push_term)
 
+from .tuning_objectives import QuadraticScenario
+
 
 def _cost(*overrides):
     return load_scenario(WalkingCost, None, list(overrides))
@@ -136,8 +138,6 @@ class _GenerationObjective(Objective):
 
     @property
     def schema(self):
-        from walker.tuning.objectives import QuadraticScenario
-
         return QuadraticScenario
 
     def evaluate(self, scenario):
