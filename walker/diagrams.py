@@ -25,15 +25,20 @@ from __future__ import annotations
 
 import shutil
 import subprocess
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from pydrake.geometry import SceneGraph
 from pydrake.math import RotationMatrix
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Adder, ConstantVectorSource, Demultiplexer, LogVectorOutput, MatrixGain, PassThrough
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import Diagram, DiagramBuilder, InputPort, LeafSystem, OutputPort, PortDataType
+from pydrake.systems.primitives import (Adder, ConstantVectorSource, Demultiplexer, LinearSystem, LogVectorOutput, MatrixGain,
+                                        PassThrough, VectorLogSink)
 
 from .body import plant as body_mod
+from .body.plant import Body
 from .body.perturbation import PushPulse
 from .model.params import N_JOINTS, N_MUSCLES, initial_joint_angles, mat_file, raw
 from .muscles.equilibrium import equilibrium_muscle_state
@@ -58,27 +63,45 @@ STATE_ESTIMATE_TAU = float(raw()["control"]["first_order_filters"]["q_delayed"][
 #: time constant of the torque-lead derivative filter [s] (an option, not in the original)
 TORQUE_LEAD_FILTER_TAU = 0.0025
 
+#: what ``log=`` of the builders takes: ``"name.port"`` or the pair ``("name", "port")``, ``name`` a layer
+#: (:data:`LAYERS`) or a block inside one (see :func:`build_walker`)
+LogName = str | tuple[str, str]
+
 
 @dataclass
 class FixedTrunkDiagram:
-    """The built diagram and handles a user needs to set, run and read it."""
+    """The fixed-trunk diagram and the handles a user needs to set, run and read it (:func:`build_fixed_trunk`).
 
-    diagram: object
-    body: object
-    plant: object
+    ``diagram`` is None when the layers were added into a caller's builder (``builder=``): the caller
+    builds it, and every handle (``initialize``, the loggers' ``FindLog``, a block's
+    ``GetMyContextFromRoot``) takes the root context of the caller's diagram. ``inputs``: the free
+    input ports (``applied_spatial_force``: the plant's external spatial forces, a list of
+    ``ExternallyAppliedSpatialForce``; ``joint_torque``: 8 joint torques [N·m] added to the muscles'
+    and joint limits', with ``external_torque=True``) -- the built diagram's exported ports, or, in a
+    caller's builder, the body layer's ports to connect.
+    """
+
+    diagram: Diagram | None
+    body: Body
+    plant: MultibodyPlant
     muscles: MuscleBank
     reflex: StretchReflex
     planner: MinimumJerkPlanner
     inverse_muscle: InverseMuscleModel
-    state_estimate: object
-    loggers: dict
+    state_estimate: LinearSystem
+    loggers: dict[str, VectorLogSink]
     period: float
     trunk_height: float
-    torque_lead: object = None
-    inverse_dynamics: object = None
-    distribution: object = None
+    torque_lead: LinearSystem | None = None
+    inverse_dynamics: InverseDynamics | None = None
+    #: :class:`ForceDistribution` or the capacity-weighted one
+    distribution: LeafSystem | None = None
     #: the layer sub-diagrams (:data:`LAYERS`: name -> diagram) with their named ports
-    layers: dict = None
+    layers: dict[str, Diagram] = field(default_factory=dict)
+    #: every leaf block of the musculoskeletal layer and the swing-leg controller
+    core: ControllerCore | None = None
+    scene_graph: SceneGraph | None = None
+    inputs: dict[str, InputPort] = field(default_factory=dict)
 
     def initialize(self, context, q0, qd0=None, *, udot_start: str = "zero", muscle_start: str = "slack"):
         """Set the state at t = 0 (MODEL_SPEC §2.9 conventions).
@@ -133,27 +156,44 @@ def reflex_udot_state0(udot_start: str, u0):
 
 
 @dataclass
-class _Core:
-    """Handles of the blocks inside the layers (internal): leaf systems, reachable from a root
-    context with ``GetMyContextFromRoot``."""
+class ControllerCore:
+    """Handles of the blocks inside the layers: leaf systems, reachable from a root context with
+    ``GetMyContextFromRoot`` (the musculoskeletal layer and the swing-leg controller)."""
 
-    joints: object
-    qdd: object
-    geometry: object
-    muscles: object
-    torques: object
-    planner: object
-    estimate: object
-    inv_dyn: object
-    dist: object
-    inv_mus: object
-    reflex: object
+    #: plant state -> (q, q̇) of the 8 joints
+    joints: MatrixGain
+    #: plant v̇ -> q̈ of the 8 joints (the planner's input)
+    qdd: MatrixGain
+    geometry: MusculoskeletalGeometry
+    muscles: MuscleBank
+    torques: MuscleTorques
+    planner: MinimumJerkPlanner
+    #: the internal model's state estimate, LPF of (q, q̇)
+    estimate: LinearSystem
+    inv_dyn: InverseDynamics
+    #: :class:`ForceDistribution` or the capacity-weighted one
+    dist: LeafSystem
+    inv_mus: InverseMuscleModel
+    reflex: StretchReflex
     #: the torque-lead derivative filter (None without a lead); its state starts at τ̃(0)
-    torque_lead: object = None
+    torque_lead: LinearSystem | None = None
 
 
 #: the layers, in the order the data flow down the floors (MODEL_SPEC §1.2): one sub-diagram each
 LAYERS = ("sensors", "supraspinal", "spinal", "muscles", "body")
+
+
+def _build_layer(b: DiagramBuilder, name: str, log: Sequence[str]) -> Diagram:
+    """Build a layer, first exporting every output ``block.port`` of ``log`` whose block is in it
+    (not the layer's own name: those are its ports) under that name, for the loggers outside."""
+    blocks = {s.get_name(): s for s in b.GetSystems()}
+    for key in log:
+        block, _, port = key.partition(".")
+        if block != name and block in blocks and blocks[block].HasOutputPort(port):
+            b.ExportOutput(blocks[block].GetOutputPort(port), key)
+    d = b.Build()
+    d.set_name(name)
+    return d
 
 
 def _pass(b: DiagramBuilder, name: str, size: int):
@@ -165,11 +205,12 @@ def _pass(b: DiagramBuilder, name: str, size: int):
 
 
 def _body_layer(period: float, *, fixed_trunk: bool, trunk_height: float = 1.5, contact_solver: str | None = None,
-                ground: str = "half_space", push: bool = False):
+                ground: str = "half_space", push: bool = False, external_torque: bool = False, log: Sequence[str] = ()):
     """Body (MODEL_SPEC §2): plant and scene graph, soft joint limits, the joint-state selections and
     (``push``) the :class:`walker.body.perturbation.PushPulse` on the trunk.
 
-    Input ``muscle_torque`` (8); outputs ``plant_state``, ``joint_state`` (16: q, q̇), ``joint_acceleration`` (8).
+    Inputs ``muscle_torque`` (8), ``joint_torque`` (8, added to it, ``external_torque``) and (without
+    ``push``) ``applied_spatial_force``; outputs ``plant_state``, ``joint_state`` (16: q, q̇), ``joint_acceleration`` (8).
     Returns the layer and the ``body``, ``joint_state``, ``joint_acceleration`` and push blocks.
     """
     b = DiagramBuilder()
@@ -188,7 +229,7 @@ def _body_layer(period: float, *, fixed_trunk: bool, trunk_height: float = 1.5, 
     b.Connect(plant.get_generalized_acceleration_output_port(), qdd.get_input_port())
     limits = b.AddNamedSystem("joint_limits", body_mod.JointLimits())
     b.Connect(joints.get_output_port(), limits.GetInputPort("joint_state"))
-    total = b.AddNamedSystem("joint_torque", Adder(2, N_JOINTS))
+    total = b.AddNamedSystem("joint_torque", Adder(3 if external_torque else 2, N_JOINTS))
     b.Connect(limits.GetOutputPort("joint_torque"), total.get_input_port(1))
     to_plant = b.AddNamedSystem("torque_to_generalized_force", body.joint_torque_to_generalized_force())
     b.Connect(total.get_output_port(), to_plant.get_input_port())
@@ -198,13 +239,17 @@ def _body_layer(period: float, *, fixed_trunk: bool, trunk_height: float = 1.5, 
         pulse = b.AddNamedSystem("push", PushPulse(body.trunk.index(), period))
         b.Connect(pulse.GetOutputPort("spatial_force"), plant.get_applied_spatial_force_input_port())
     b.ExportInput(total.get_input_port(0), "muscle_torque")
+    if external_torque:
+        b.ExportInput(total.get_input_port(2), "joint_torque")
+    if not push:
+        b.ExportInput(plant.get_applied_spatial_force_input_port(), "applied_spatial_force")
     b.ExportOutput(plant.get_state_output_port(), "plant_state")
     b.ExportOutput(joints.get_output_port(), "joint_state")
     b.ExportOutput(qdd.get_output_port(), "joint_acceleration")
-    return b.Build(), body, joints, qdd, pulse
+    return _build_layer(b, "body", log), body, joints, qdd, pulse
 
 
-def _muscle_layer(period: float, muscle_substeps):
+def _muscle_layer(period: float, muscle_substeps, log: Sequence[str] = ()):
     """Muscles (MODEL_SPEC §3): geometry, the 22 MTUs and their joint torques.
 
     Inputs ``joint_state`` (16), ``stimulation`` (22); outputs ``joint_torque`` (8), ``mtu_length``,
@@ -232,10 +277,11 @@ def _muscle_layer(period: float, muscle_substeps):
     for name, port in sig.items():
         b.ExportOutput(port, name)
     b.ExportOutput(muscles.GetOutputPort("activation"), "activation")
-    return b.Build(), geometry, muscles, torques
+    return _build_layer(b, "muscles", log), geometry, muscles, torques
 
 
-def _sensor_layer(body, period: float, *, state_estimate_tau: float, state_estimate_x0=None, trunk_height: float = 1.5):
+def _sensor_layer(body, period: float, *, state_estimate_tau: float, state_estimate_x0=None, trunk_height: float = 1.5,
+                  log: Sequence[str] = ()):
     """Sensors (MODEL_SPEC §1.3, §2.7, §2.10): the internal model's delayed joint state and, for the
     walking body, the vestibular system and the foot-contact flags; a welded trunk's pose is known.
 
@@ -251,7 +297,7 @@ def _sensor_layer(body, period: float, *, state_estimate_tau: float, state_estim
     if body.fixed_trunk:
         base = b.AddNamedSystem("trunk_state", ConstantVectorSource(np.array([0.0, trunk_height, 0.0] + [0.0] * 9)))
         b.ExportOutput(base.get_output_port(), "world_sensors")
-        return b.Build(), estimate
+        return _build_layer(b, "sensors", log), estimate
     state = _pass(b, "plant_state", body.num_plant_states)
     vest = add_vestibular(b, body, period, state=state)
     contact = b.AddNamedSystem("contact_sensor", ContactSensor(body))
@@ -259,11 +305,12 @@ def _sensor_layer(body, period: float, *, state_estimate_tau: float, state_estim
     b.ExportOutput(vest.body_sensors, "body_sensors")
     b.ExportOutput(vest.world_sensors, "world_sensors")
     b.ExportOutput(contact.GetOutputPort("contact"), "contact")
-    return b.Build(), estimate
+    return _build_layer(b, "sensors", log), estimate
 
 
 def _supraspinal_layer(period: float, *, force_distribution: str, distribution_iterations=None, distribution_exclude=(),
-                       limit_aware: bool = False, torque_lead=0.0, schedule=None, fsm=None, balance=None):
+                       limit_aware: bool = False, torque_lead=0.0, schedule=None, fsm=None, balance=None,
+                       log: Sequence[str] = ()):
     """Supraspinal layer (MODEL_SPEC §6): the movement goals (a ``schedule`` for the fixed trunk,
     state machine + balance control for walking), the minimum-jerk planner and the internal model
     (inverse dynamics, force distribution, inverse muscle model).
@@ -350,10 +397,10 @@ def _supraspinal_layer(period: float, *, force_distribution: str, distribution_i
     b.ExportOutput(planner.GetOutputPort("desired_acceleration"), "desired_acceleration")
     b.ExportOutput(inv_dyn.GetOutputPort("joint_torque"), "desired_torque")
     b.ExportOutput(target, "target")
-    return b.Build(), planner, inv_dyn, dist, inv_mus, lead
+    return _build_layer(b, "supraspinal", log), planner, inv_dyn, dist, inv_mus, lead
 
 
-def _spinal_layer(period: float, *, walking: bool, params=None):
+def _spinal_layer(period: float, *, walking: bool, params=None, log: Sequence[str] = ()):
     """Spinal layer (MODEL_SPEC §4–5): the swing stretch reflex and (walking) both legs' delayed
     stance reflexes and the leg selector.
 
@@ -370,7 +417,7 @@ def _spinal_layer(period: float, *, walking: bool, params=None):
     if not walking:  # both legs under the swing stretch reflex
         b.ExportInput(reflex.GetInputPort("fiber_length"), "fiber_length")
         b.ExportOutput(reflex.GetOutputPort("stimulation"), "stimulation")
-        return b.Build(), reflex
+        return _build_layer(b, "spinal", log), reflex
     fiber_length = _pass(b, "fiber_length", N_MUSCLES)
     b.Connect(fiber_length, reflex.GetInputPort("fiber_length"))
     muscle_force, body_sensors = _pass(b, "muscle_force", N_MUSCLES), _pass(b, "body_sensors", N_BODY)
@@ -385,7 +432,7 @@ def _spinal_layer(period: float, *, walking: bool, params=None):
     b.ExportInput(selector.GetInputPort("left_stance"), "left_stance")
     b.ExportInput(selector.GetInputPort("trailing_stance"), "trailing_stance")
     b.ExportOutput(selector.GetOutputPort("stimulation"), "stimulation")
-    return b.Build(), reflex
+    return _build_layer(b, "spinal", log), reflex
 
 
 def _connect(builder, src, dst, *names):
@@ -398,22 +445,25 @@ def _add_layers(builder, period, *, fixed_trunk: bool, trunk_height: float = 1.5
                 push: bool = False, muscle_substeps=None, force_distribution="as_built",
                 state_estimate_tau=STATE_ESTIMATE_TAU, state_estimate_x0=None, distribution_iterations=None,
                 distribution_exclude=(), limit_aware=False, torque_lead=0.0, schedule=None, fsm=None, balance=None,
-                params=None):
+                params=None, external_torque: bool = False, log: Sequence[LogName] = ()):
     """One sub-diagram per layer (:data:`LAYERS`) in ``builder``, wired through their named ports.
 
     Returns the layers (name -> sub-diagram), the :class:`walker.body.plant.Body`, the leaf
-    handles (:class:`_Core`) and the push pulse (or None).
+    handles (:class:`ControllerCore`) and the push pulse (or None). ``log``: the names of
+    :func:`build_walker`; each layer exports the outputs of its blocks among them.
     """
+    log = [_log_key(name) for name in log]
     body_d, body, joints, qdd, pulse = _body_layer(period, fixed_trunk=fixed_trunk, trunk_height=trunk_height,
-                                                   contact_solver=contact_solver, ground=ground, push=push)
-    mus_d, geometry, muscles, torques = _muscle_layer(period, muscle_substeps)
+                                                   contact_solver=contact_solver, ground=ground, push=push,
+                                                   external_torque=external_torque, log=log)
+    mus_d, geometry, muscles, torques = _muscle_layer(period, muscle_substeps, log)
     sen_d, estimate = _sensor_layer(body, period, state_estimate_tau=state_estimate_tau, state_estimate_x0=state_estimate_x0,
-                                    trunk_height=trunk_height)
+                                    trunk_height=trunk_height, log=log)
     sup_d, planner, inv_dyn, dist, inv_mus, lead = _supraspinal_layer(
         period, force_distribution=force_distribution, distribution_iterations=distribution_iterations,
         distribution_exclude=distribution_exclude, limit_aware=limit_aware, torque_lead=torque_lead, schedule=schedule,
-        fsm=fsm, balance=balance)
-    spi_d, reflex = _spinal_layer(period, walking=not fixed_trunk, params=params)
+        fsm=fsm, balance=balance, log=log)
+    spi_d, reflex = _spinal_layer(period, walking=not fixed_trunk, params=params, log=log)
     L = {}
     for name, d in zip(LAYERS, (sen_d, sup_d, spi_d, mus_d, body_d)):
         d.set_name(name)
@@ -435,7 +485,7 @@ def _add_layers(builder, period, *, fixed_trunk: bool, trunk_height: float = 1.5
         _connect(builder, L["sensors"], L["spinal"], "body_sensors")
         builder.Connect(L["muscles"].GetOutputPort("force"), L["spinal"].GetInputPort("muscle_force"))
         _connect(builder, L["body"], L["sensors"], "plant_state")
-    core = _Core(joints, qdd, geometry, muscles, torques, planner, estimate, inv_dyn, dist, inv_mus, reflex, lead)
+    core = ControllerCore(joints, qdd, geometry, muscles, torques, planner, estimate, inv_dyn, dist, inv_mus, reflex, lead)
     return L, body, core, pulse
 
 
@@ -448,10 +498,80 @@ def _log(builder, ports: dict, period: float) -> dict:
     return loggers
 
 
+def _log_key(name: LogName) -> str:
+    return f"{name[0]}.{name[1]}" if isinstance(name, tuple) else str(name)
+
+
+def loggable_outputs(layers: dict[str, Diagram]) -> list[str]:
+    """The names ``log=`` accepts: every layer's output ``layer.port`` (e.g. ``muscles.force``,
+    ``spinal.stimulation``, ``body.plant_state``) and every vector output ``block.port`` of a block inside
+    a layer (e.g. ``stretch_reflex.stimulation``, ``stance_reflexes_left.stimulation``, ``joint_torque.sum``,
+    ``plant.state``); a block named like its layer (the ``muscles`` bank) is reached through the layer's ports."""
+    names = set()
+    for layer, d in layers.items():
+        names.update(f"{layer}.{d.get_output_port(i).get_name()}" for i in range(d.num_output_ports())
+                     if "." not in d.get_output_port(i).get_name())
+        for block in d.GetSystems():
+            if block.get_name() == layer:
+                continue
+            for i in range(block.num_output_ports()):
+                port = block.get_output_port(i)
+                if port.get_data_type() == PortDataType.kVectorValued and not port.get_name().startswith(_OTHER_INSTANCES):
+                    names.add(f"{block.get_name()}.{port.get_name()}")
+    return sorted(names)
+
+
+#: the plant's per-model-instance ports of the (empty) world and default instances: not offered for logging
+_OTHER_INSTANCES = ("WorldModelInstance_", "DefaultModelInstance_")
+
+
+def add_named_logs(builder, layers: dict[str, Diagram], names: Sequence[LogName], period: float) -> dict[str, VectorLogSink]:
+    """A ``VectorLogSink`` every ``period`` for each of ``names`` (``"name.port"`` or ``("name", "port")``,
+    :func:`loggable_outputs`), keyed by ``"name.port"``; the layers were built with these names
+    (:func:`_add_layers`), so a block's output is an output of its layer. An unknown name is a
+    ``ValueError`` that lists the valid ones."""
+    valid = loggable_outputs(layers)
+    loggers = {}
+    for name in names:
+        key = _log_key(name)
+        if key not in valid:
+            raise ValueError(f"log: unknown output {key!r}; valid names (\"layer.port\" or \"block.port\"): {', '.join(valid)}")
+        layer, _, port = key.partition(".")
+        src = layers[layer].GetOutputPort(port) if layer in layers else next(
+            d.GetOutputPort(key) for d in layers.values() if d.HasOutputPort(key))
+        lg = LogVectorOutput(src, builder, period)
+        lg.set_name(f"log_{key}")
+        loggers[key] = lg
+    return loggers
+
+
+def finish_diagram(builder, own: bool, name: str, spatial_force: InputPort | None,
+                   joint_torque: InputPort | None) -> tuple[Diagram | None, dict[str, InputPort]]:
+    """``(diagram, inputs)``: with ``own`` builder, export the free inputs ``applied_spatial_force`` and
+    ``joint_torque`` (those not None) and build the diagram ``name``; else (a caller's builder) no
+    diagram and the subsystems' own free ports, for the caller to connect."""
+    ports = {k: port for k, port in (("applied_spatial_force", spatial_force), ("joint_torque", joint_torque))
+             if port is not None}
+    if not own:
+        return None, ports
+    index = {k: builder.ExportInput(port, k) for k, port in ports.items()}
+    diagram = builder.Build()
+    diagram.set_name(name)
+    return diagram, {k: diagram.get_input_port(i) for k, i in index.items()}
+
+
+def _free_inputs(body_layer: Diagram) -> tuple[InputPort | None, InputPort | None]:
+    """The body layer's free inputs ``applied_spatial_force`` and ``joint_torque`` (None where it has none)."""
+    return tuple(body_layer.GetInputPort(n) if body_layer.HasInputPort(n) else None
+                 for n in ("applied_spatial_force", "joint_torque"))
+
+
 def build_fixed_trunk(schedule, *, period: float = 1e-3, trunk_height: float = 1.5, muscle_substeps: int | None = None,
                       force_distribution: str = "as_built", log_period: float | None = None,
                       state_estimate_tau: float = STATE_ESTIMATE_TAU, distribution_iterations: int | None = None,
-                      distribution_exclude=(), limit_aware: bool = False, torque_lead=0.0) -> FixedTrunkDiagram:
+                      distribution_exclude=(), limit_aware: bool = False, torque_lead=0.0,
+                      builder: DiagramBuilder | None = None, log: Sequence[LogName] = (),
+                      external_torque: bool = False) -> FixedTrunkDiagram:
     """Fixed-trunk diagram driven by ``schedule``, a system with outputs ``target`` (24),
     ``phase`` (2) and ``swing_mask`` (8) (see :class:`walker.supraspinal.schedule.MovementSchedule`).
 
@@ -464,12 +584,20 @@ def build_fixed_trunk(schedule, *, period: float = 1e-3, trunk_height: float = 1
     estimate from the torques it asks of the muscles (not in the original). ``torque_lead`` [s]:
     a phase lead ``τ̃ + T·DER(τ̃)`` on the inverse-dynamics torques (0 = none, as built; a scalar
     or one T per joint).
+
+    ``builder``: add the layers into this caller's ``DiagramBuilder`` instead of building a diagram
+    (``diagram`` is then None; the caller connects ``inputs`` and builds). ``log``: further outputs to
+    log by name, as :func:`build_walker`'s. ``external_torque``: a free input of 8 joint torques [N·m]
+    added to the muscle and joint-limit torques.
     """
-    builder = DiagramBuilder()
+    own = builder is None
+    if own:
+        builder = DiagramBuilder()
     L, body, core, _ = _add_layers(builder, period, fixed_trunk=True, trunk_height=trunk_height, muscle_substeps=muscle_substeps,
                                    force_distribution=force_distribution, state_estimate_tau=state_estimate_tau,
                                    distribution_iterations=distribution_iterations, distribution_exclude=distribution_exclude,
-                                   limit_aware=limit_aware, torque_lead=torque_lead, schedule=schedule)
+                                   limit_aware=limit_aware, torque_lead=torque_lead, schedule=schedule,
+                                   external_torque=external_torque, log=log)
     loggers = _log(builder, {
         "joint_state": L["body"].GetOutputPort("joint_state"),
         "desired_acceleration": L["supraspinal"].GetOutputPort("desired_acceleration"),
@@ -481,28 +609,42 @@ def build_fixed_trunk(schedule, *, period: float = 1e-3, trunk_height: float = 1
         "muscle_force": L["muscles"].GetOutputPort("force"),
         "activation": L["muscles"].GetOutputPort("activation"),
     }, period if log_period is None else log_period)
-    diagram = builder.Build()
-    diagram.set_name("fixed_trunk_walker")
+    loggers.update(add_named_logs(builder, L, log, period if log_period is None else log_period))
+    diagram, inputs = finish_diagram(builder, own, "fixed_trunk_walker", *_free_inputs(L["body"]))
     return FixedTrunkDiagram(diagram, body, body.plant, core.muscles, core.reflex, core.planner, core.inv_mus, core.estimate,
-                             loggers, period, trunk_height, core.torque_lead, core.inv_dyn, core.dist, L)
+                             loggers, period, trunk_height, core.torque_lead, core.inv_dyn, core.dist, L, core,
+                             body.scene_graph, inputs)
 
 
 @dataclass
 class WalkerDiagram:
-    """The walking diagram and the handles to set, run and read it (see :func:`build_walker`)."""
+    """The walking diagram and the handles to set, run and read it (see :func:`build_walker`).
 
-    diagram: object
-    body: object
-    plant: object
-    core: _Core
-    fsm: object
-    balance: object
-    loggers: dict
+    ``diagram`` is None when the layers were added into a caller's builder (``builder=``): the caller
+    builds it, and every handle (``initialize``, the loggers' ``FindLog``, a block's
+    ``GetMyContextFromRoot``) takes the root context of the caller's diagram. ``inputs``: the free
+    input ports -- ``applied_spatial_force`` (the plant's external spatial forces, a list of
+    ``ExternallyAppliedSpatialForce``; taken by the push source with ``push=True``) and
+    ``joint_torque`` (8 joint torques [N·m] added to the muscle and joint-limit torques, with
+    ``external_torque=True``; the plant has no actuators, this is its actuation) -- the built
+    diagram's exported ports, or, in a caller's builder, the body layer's ports to connect.
+    Blocks not listed here: ``layers[name].GetSubsystemByName(block)``.
+    """
+
+    diagram: Diagram | None
+    body: Body
+    plant: MultibodyPlant
+    core: ControllerCore
+    fsm: GaitStateMachine
+    balance: BalanceControl
+    loggers: dict[str, VectorLogSink]
     period: float
     #: the :class:`walker.body.perturbation.PushPulse` on the trunk (``build_walker(push=True)``), else None
-    push: object = None
+    push: PushPulse | None = None
     #: the layer sub-diagrams (:data:`LAYERS`: name -> diagram) with their named ports
-    layers: dict = None
+    layers: dict[str, Diagram] = field(default_factory=dict)
+    scene_graph: SceneGraph | None = None
+    inputs: dict[str, InputPort] = field(default_factory=dict)
 
     def initialize(self, context, *, reflex_filters: str = "as_built", forward_speed: float | None = None,
                    udot_start: str = "zero"):
@@ -567,7 +709,8 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
                  force_distribution: str = "as_built", params=None, log_period: float | None = None,
                  state_estimate_start: str = "as_built", step_duration: float | None = None,
                  double_support: float = 0.0, push: bool = False, ground: str = "half_space",
-                 distribution_iterations: int | None = None) -> WalkerDiagram:
+                 distribution_iterations: int | None = None, builder: DiagramBuilder | None = None,
+                 log: Sequence[LogName] = (), external_torque: bool = False) -> WalkerDiagram:
     """The walking model (MODEL_SPEC §1.2): free body on the ground, spinal and supraspinal layers.
 
     Signal flow in addition to :func:`build_fixed_trunk`::
@@ -589,17 +732,30 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
     :class:`walker.body.perturbation.PushPulse` at the trunk's COM (``applied_spatial_force``; no
     pulse until its parameter is set). ``distribution_iterations`` overrides the pseudo-inverse
     applications of ``force_distribution`` (:class:`ForceDistribution`).
+
+    ``builder``: add the layers into this caller's ``DiagramBuilder`` instead of building a diagram
+    (``diagram`` is then None; the caller connects ``inputs`` and builds; one walker per builder).
+    ``log``: further outputs to log every ``log_period`` by name, ``"name.port"`` or
+    ``("name", "port")``: a layer's output (``"muscles.force"``, ``"spinal.stimulation"``,
+    ``"supraspinal.desired_acceleration"``, ``"body.plant_state"``) or any block's inside a layer, by
+    the block's name as ``walker diagram`` draws it (``"stretch_reflex.stimulation"``,
+    ``"stance_reflexes_left.stimulation"``, ``"joint_torque.sum"``, ``"plant.state"``); keyed so in
+    ``loggers``; an unknown name is an error that lists the valid ones (:func:`loggable_outputs`).
+    ``external_torque``: a free input of 8 joint torques [N·m] added to the muscle and joint-limit
+    torques (``inputs["joint_torque"]``).
     """
     check_contact_solver(contact_solver)
     x0 = state_estimate_initial(state_estimate_start)
 
-    builder = DiagramBuilder()
+    own = builder is None
+    if own:
+        builder = DiagramBuilder()
     fsm = GaitStateMachine(period, STEP_DURATION if step_duration is None else step_duration, double_support)
     balance = BalanceControl(period, params=params)
     L, body, core, pulse = _add_layers(builder, period, fixed_trunk=False, contact_solver=contact_solver, ground=ground,
                                        push=push, muscle_substeps=muscle_substeps, force_distribution=force_distribution,
                                        state_estimate_x0=x0, distribution_iterations=distribution_iterations, fsm=fsm,
-                                       balance=balance, params=params)
+                                       balance=balance, params=params, external_torque=external_torque, log=log)
     loggers = _log(builder, {
         "plant_state": L["body"].GetOutputPort("plant_state"),
         "contact": L["sensors"].GetOutputPort("contact"),
@@ -610,9 +766,9 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
         "muscle_force": L["muscles"].GetOutputPort("force"),
         "body_sensors": L["sensors"].GetOutputPort("body_sensors"),
     }, period if log_period is None else log_period)
-    diagram = builder.Build()
-    diagram.set_name("walker")
-    return WalkerDiagram(diagram, body, body.plant, core, fsm, balance, loggers, period, pulse, L)
+    loggers.update(add_named_logs(builder, L, log, period if log_period is None else log_period))
+    diagram, inputs = finish_diagram(builder, own, "walker", *_free_inputs(L["body"]))
+    return WalkerDiagram(diagram, body, body.plant, core, fsm, balance, loggers, period, pulse, L, body.scene_graph, inputs)
 
 
 def write_diagrams(out_dir) -> list:

@@ -66,18 +66,19 @@ the whole call tree of each.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import Demultiplexer, LogVectorOutput
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, InputPort, LeafSystem
+from pydrake.systems.primitives import Demultiplexer, LogVectorOutput, VectorLogSink
 
 from .body import plant as body_mod
 from .body.perturbation import PushPulse
 from .body.kinematics import FOOT_ROWS as _FOOT_ROWS, THIGH_ROWS, chain_kinematics, mat3_into, mat_vec
-from .body.plant import R_WM, _joint_limit_kernel
-from .diagrams import (STATE_ESTIMATE_TAU, check_contact_solver, reflex_udot_state0, set_walking_initial_plant_state,
+from .body.plant import R_WM, Body, _joint_limit_kernel
+from .diagrams import (STATE_ESTIMATE_TAU, check_contact_solver, finish_diagram, reflex_udot_state0, set_walking_initial_plant_state,
                        state_estimate_initial)
 from .model.params import N_JOINTS, N_MUSCLES, N_MUSCLES_LEG, initial_joint_angles, mat_file
 from .muscles.mtu import GEOMETRY_SIZE, MuscleBank, _bank_signals, _muscle_state_step, _torque_of, geometry_outputs, mtu_lengths
@@ -539,18 +540,18 @@ class FusedController(LeafSystem):
                           self.generalized_acceleration_port.Eval(context), self._cf, self._ci)
 
 
-class _LogRows:
-    """Rows ``[first, first + size)`` of a ``VectorLogSink`` (its ``FindLog(context)`` gives ``data()``,
+class LoggedRows:
+    """A logger of part of a signal: rows ``[first, first + size)`` of a ``VectorLogSink`` (its ``FindLog(context)`` gives ``data()``,
     ``sample_times()``), so that a logger of several signals reads like one logger per signal."""
 
     def __init__(self, sink, first: int, size: int):
         self.sink, self.rows = sink, slice(first, first + size)
 
     def FindLog(self, context):  # noqa: N802 - Drake's name
-        return _LogView(self.sink.FindLog(context), self.rows)
+        return LoggedRowsView(self.sink.FindLog(context), self.rows)
 
 
-class _LogView:
+class LoggedRowsView:
     def __init__(self, log, rows):
         self._log, self._rows = log, rows
 
@@ -567,16 +568,20 @@ class _LogView:
 @dataclass
 class FusedWalkerDiagram:
     """The fused walking diagram: plant + :class:`FusedController` (see :func:`build_fused_walker`);
-    the handles of :class:`walker.diagrams.WalkerDiagram` that the studies use."""
+    the handles of :class:`walker.diagrams.WalkerDiagram` that the studies use. ``diagram`` is None
+    when added into a caller's builder; ``inputs`` as :class:`walker.diagrams.WalkerDiagram`'s
+    (``applied_spatial_force`` when there is no push source)."""
 
-    diagram: object
-    body: object
-    plant: object
+    diagram: Diagram | None
+    body: Body
+    plant: MultibodyPlant
     controller: FusedController
-    loggers: dict
+    #: ``plant_state`` (a ``VectorLogSink``) and the controller signals of :data:`LOGGED` (:class:`LoggedRows`)
+    loggers: dict[str, VectorLogSink | LoggedRows]
     period: float
     #: the :class:`walker.body.perturbation.PushPulse` on the trunk (``push=True``), else None
-    push: object = None
+    push: PushPulse | None = None
+    inputs: dict[str, InputPort] = field(default_factory=dict)
 
     def initialize(self, context, *, reflex_filters: str = "as_built", forward_speed: float | None = None,
                    udot_start: str = "zero"):
@@ -592,7 +597,7 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = body_mod.D
                        force_distribution: str = "as_built", params=None, log_period: float | None = None,
                        state_estimate_start: str = "as_built", step_duration: float | None = None,
                        double_support: float = 0.0, push: bool = False, ground: str = "half_space",
-                       distribution_iterations: int | None = None) -> FusedWalkerDiagram:
+                       distribution_iterations: int | None = None, builder: DiagramBuilder | None = None) -> FusedWalkerDiagram:
     """The walking model of :func:`walker.diagrams.build_walker` (same arguments, same trajectories)
     with the controller as one :class:`FusedController`.
 
@@ -605,10 +610,15 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = body_mod.D
     ``fsm_state``, ``target``, ``desired_acceleration``, ``stimulation``, ``muscle_force``,
     ``body_sensors``). The plant's ``applied_spatial_force`` input is left free, or, with ``push``,
     fed by a :class:`walker.body.perturbation.PushPulse` at the trunk COM (the diagram's ``push``).
+    ``builder``: add into this caller's builder instead of building (``diagram`` None). The fused
+    controller has no per-block ports: there is no ``log=`` of block outputs (use
+    :func:`walker.diagrams.build_walker` for those), its logged signals are :data:`LOGGED`.
     """
     check_contact_solver(contact_solver)
     x0 = state_estimate_initial(state_estimate_start)
-    builder = DiagramBuilder()
+    own = builder is None
+    if own:
+        builder = DiagramBuilder()
     body = body_mod.add_body(builder, time_step=period, fixed_trunk=False, ground=True, contact_approximation=contact_solver,
                              ground_shape=ground)
     plant = body.plant
@@ -619,7 +629,7 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = body_mod.D
     builder.Connect(plant.get_state_output_port(), ctrl.plant_state_port)
     builder.Connect(plant.get_generalized_acceleration_output_port(), ctrl.generalized_acceleration_port)
     # C++ split: [logged signals, other block outputs, generalized force]; ONE logger for all the logged
-    # signals (each logger is a publish event per sample), read back per name by _LogRows
+    # signals (each logger is a publish event per sample), read back per name by LoggedRows
     n_log = SIGNAL_LAYOUT[LOGGED[-1]][0] + SIGNAL_LAYOUT[LOGGED[-1]][1]
     assert all(SIGNAL_LAYOUT[k][0] + SIGNAL_LAYOUT[k][1] <= n_log for k in LOGGED)
     split = builder.AddNamedSystem("controller_signals", Demultiplexer([n_log, W_GF - n_log, ctrl.nv]))
@@ -633,11 +643,11 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = body_mod.D
     loggers = {"plant_state": plant_log}
     for name in LOGGED:
         o, n = SIGNAL_LAYOUT[name]
-        loggers[name] = _LogRows(signal_log, o, n)
+        loggers[name] = LoggedRows(signal_log, o, n)
     pulse = None
     if push:
         pulse = builder.AddNamedSystem("push", PushPulse(body.trunk.index(), period))
         builder.Connect(pulse.GetOutputPort("spatial_force"), plant.get_applied_spatial_force_input_port())
-    diagram = builder.Build()
-    diagram.set_name("walker_fused")
-    return FusedWalkerDiagram(diagram, body, plant, ctrl, loggers, period, pulse)
+    diagram, inputs = finish_diagram(builder, own, "walker_fused", None if push else plant.get_applied_spatial_force_input_port(),
+                                     None)
+    return FusedWalkerDiagram(diagram, body, plant, ctrl, loggers, period, pulse, inputs)

@@ -26,7 +26,7 @@ from ..body.plant import CONTACT_SOLVERS, DEFAULT_CONTACT_SOLVER, FOOT_COM, chec
 from ..diagrams import build_walker
 from ..fused import build_fused_walker
 from ..model.params import DATA_DIR, LEGS, MUSCLE_NAMES, PARAM_GROUPS, PARAM_NAMES, ControllerParams, params_vector, raw
-from ..model.scenario import ScenarioError, dump_scenario, field
+from ..model.scenario import ScenarioError, dump_scenario, field, load_scenario
 from . import plots
 from .animation import write_replay
 from .gait_analysis import CLINICAL, analyse_gait, clinical_angles, heel_strike_indices, markers_at
@@ -145,21 +145,42 @@ def load_params_file(path) -> dict:
     return {**{f"params.{k}": v for k, v in params.items()}, **extra}
 
 
+def walk_scenario(params=DEFAULT_PARAM_SET, *overrides: str, **fields) -> WalkScenario:
+    """The scenario of ``walker walk --params PARAMS --set KEY=VALUE ...``: the parameter set ``params``
+    (a name of :data:`PARAM_SETS` or a file, :func:`load_params_file`), then ``overrides``
+    (``"key=value"``, dotted keys for nested fields, e.g. ``"params.theta0=-0.15"``), then ``fields``
+    (top-level fields by name, e.g. ``duration_s=2.0``). Validated: a bad key or value is a
+    :class:`walker.model.scenario.ScenarioError` naming it and its allowed range."""
+    items = [(k, float(v)) for k, v in load_params_file(params).items()] + list(overrides) + list(fields.items())
+    return load_scenario(WalkScenario, None, items)
+
+
 # ------------------------------------------------------------------------ simulation
+def build_options(scn: WalkScenario) -> dict:
+    """The keyword arguments of :func:`walker.diagrams.build_walker` (and
+    :func:`walker.fused.build_fused_walker`) that ``scn`` sets: ``build_walker(**build_options(scn))``
+    is the diagram of ``walker walk`` (every scenario field that shapes it)."""
+    return dict(period=scn.period_s, contact_solver=scn.contact_solver, muscle_substeps=scn.muscle_substeps or None,
+                force_distribution=scn.force_distribution, params=params_vector(scn.params), log_period=scn.log_period_s,
+                state_estimate_start=scn.state_estimate_start, step_duration=scn.step_duration_s,
+                double_support=scn.double_support_s, ground=scn.ground,
+                distribution_iterations=scn.force_distribution_iterations or None)
+
+
+def initial_options(scn: WalkScenario) -> dict:
+    """The keyword arguments of the diagram's ``initialize(context, ...)`` that ``scn`` sets (its initial state)."""
+    return dict(reflex_filters=scn.reflex_filters, forward_speed=scn.initial_speed_m_s, udot_start=scn.reflex_udot_start)
+
+
 def make_simulator(scn: WalkScenario, push: bool = False):
     """``(WalkerDiagram or FusedWalkerDiagram, Simulator)`` of ``scn``, built (``scn.controller``) and
     initialised (every scenario field that shapes the diagram or its initial state is applied here,
-    for :func:`simulate_walk` and the benchmark alike). ``push``: with a trunk push source
-    (:mod:`walker.body.perturbation`, the diagram's ``push``)."""
+    for :func:`simulate_walk` and the benchmark alike: :func:`build_options`, :func:`initial_options`).
+    ``push``: with a trunk push source (:mod:`walker.body.perturbation`, the diagram's ``push``)."""
     build = build_fused_walker if scn.controller == "fused" else build_walker
-    wd = build(period=scn.period_s, contact_solver=scn.contact_solver, muscle_substeps=scn.muscle_substeps or None,
-               force_distribution=scn.force_distribution, params=params_vector(scn.params), log_period=scn.log_period_s,
-               state_estimate_start=scn.state_estimate_start, step_duration=scn.step_duration_s,
-               double_support=scn.double_support_s, push=push, ground=scn.ground,
-               distribution_iterations=scn.force_distribution_iterations or None)
+    wd = build(**build_options(scn), push=push)
     sim = Simulator(wd.diagram)
-    wd.initialize(sim.get_mutable_context(), reflex_filters=scn.reflex_filters, forward_speed=scn.initial_speed_m_s,
-                  udot_start=scn.reflex_udot_start)
+    wd.initialize(sim.get_mutable_context(), **initial_options(scn))
     sim.Initialize()
     return wd, sim
 
