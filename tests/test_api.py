@@ -154,3 +154,23 @@ def test_readme_example_runs(tmp_path, monkeypatch):
     i = ns["walker"].MUSCLE_NAMES.index("left_SOL")
     assert force.data().shape[0] == 22 and force.num_samples() > 100
     assert np.all(np.isfinite(force.data())) and force.data()[i].max() > 100.0  # the stance soleus carries the body
+
+
+def test_fused_walker_in_a_callers_builder_walks_as_its_own_diagram():
+    """The fused controller added into a caller's builder (the push input left free) gives the same
+    0.1 s as the diagram it builds itself."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+
+    import walker
+
+    scn = walker.walk_scenario("drake", duration_s=0.1)
+    runs = []
+    for builder in (None, DiagramBuilder()):
+        fw = walker.build_fused_walker(builder=builder, **walker.build_options(scn))
+        assert set(fw.inputs) == {"applied_spatial_force"} and (fw.diagram is None) == (builder is not None)
+        sim = Simulator(fw.diagram if builder is None else builder.Build())
+        fw.initialize(sim.get_mutable_context(), **walker.initial_options(scn))
+        sim.AdvanceTo(scn.duration_s)
+        runs.append(fw.loggers["plant_state"].FindLog(sim.get_context()).data())
+    np.testing.assert_array_equal(runs[0], runs[1])
