@@ -25,9 +25,17 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import System
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, System
 
+from ..diagrams import build_walker
 from ..model.params import JOINT_NAMES, MUSCLE_NAMES, N_JOINTS, N_MUSCLES, initial_joint_angles, muscle_constants
+from ..muscles.mtu import MuscleBank, mtu_lengths
+from ..spinal.stance_reflexes import DelayedStanceReflexes
+from ..spinal.stretch_reflex import StretchReflex
+from ..supraspinal.planner import MinimumJerkPlanner
+from .gait_analysis import heel_strike_indices
+from .walking import build_options, initial_options, walk_scenario
 
 
 class BlockDriver:
@@ -39,7 +47,6 @@ class BlockDriver:
     time by the period ``h``. So a loop ``set → output → step`` samples the block as the diagram
     does: outputs at ``t_k`` from the state at ``t_k``, the update from the inputs held at ``t_k``.
     """
-
     def __init__(self, system: System, period: float):
         self.system, self.period = system, float(period)
         self.context = system.CreateDefaultContext()
@@ -67,7 +74,6 @@ class BlockDriver:
 @dataclass
 class MuscleSurface:
     """:func:`muscle_surface`: arrays (n_length, n_load) over the grid of fibre length × load."""
-
     muscle: str
     fiber_length_rel: np.ndarray    # l_ce / l_opt [-]
     fiber_velocity_rel: np.ndarray  # v_ce / v_max [-], negative = shortening
@@ -86,8 +92,6 @@ def muscle_surface(muscle: str = "left_SOL", *, fiber_length_rel=np.linspace(0.4
     :math:`F_{se} = r A f_l F_{max}`; the block then gives the fibre velocity at which the fibre
     carries that force (:math:`f_v \approx r` inside the plain range). ``load`` from 0 (maximal
     shortening velocity) through 1 (isometric) to the eccentric plateau N = 1.5."""
-    from ..muscles.mtu import MuscleBank
-
     mc = muscle_constants()
     i = _index(MUSCLE_NAMES, muscle, "muscle")
     bank = MuscleBank()
@@ -113,7 +117,6 @@ def muscle_surface(muscle: str = "left_SOL", *, fiber_length_rel=np.linspace(0.4
 @dataclass
 class StepResponse:
     """:func:`muscle_step_response`: per sample (n,)."""
-
     muscle: str
     t: np.ndarray
     stimulation: np.ndarray
@@ -129,8 +132,6 @@ def muscle_step_response(muscle: str = "left_SOL", *, before: float = 0.01, afte
     It starts with A = 0.01 and a just-slack tendon (:meth:`MuscleBank.set_initial_state`).
     The activation is :math:`A(t) = S + (A_0 - S)e^{-(t - t_0)/\tau_A}` (τ_A = 10 ms); the force
     rises as the fibre shortens against the tendon."""
-    from ..muscles.mtu import MuscleBank, mtu_lengths
-
     i = _index(MUSCLE_NAMES, muscle, "muscle")
     l_mtu = mtu_lengths(initial_joint_angles() if q is None else np.asarray(q, float))
     drv = BlockDriver(MuscleBank(period=period), period)
@@ -150,7 +151,6 @@ def muscle_step_response(muscle: str = "left_SOL", *, before: float = 0.01, afte
 @dataclass
 class ReflexRamp:
     """:func:`stretch_reflex_ramp`: ``stimulation`` (n_commands, n) for each descending command."""
-
     muscle: str
     t: np.ndarray
     commands: np.ndarray      # u [m]
@@ -171,8 +171,6 @@ def stretch_reflex_ramp(muscle: str = "left_VAS", *, commands: Sequence[float] =
     so during the ramp S rises with slope :math:`K_l v` above :math:`K_l(u + l) - h`, plus the
     velocity term :math:`K_v v`; a larger command shifts the whole response up (descending
     modulation of the reflex threshold)."""
-    from ..spinal.stretch_reflex import StretchReflex
-
     i = _index(MUSCLE_NAMES, muscle, "muscle")
     l0 = muscle_constants().l_opt
     n = int(round(t_end / period)) + 1
@@ -202,7 +200,6 @@ def stretch_reflex_ramp(muscle: str = "left_VAS", *, commands: Sequence[float] =
 @dataclass
 class PlannerRun:
     """:func:`planner_replan`: the planned joint's trajectory (n,) with and without the kick."""
-
     joint: str
     t: np.ndarray
     target: float
@@ -223,8 +220,6 @@ def planner_replan(joint: str = "left_hip_pitch", *, movement: float = 0.4, dura
     velocity jumps by ``kick`` [rad/s] (a perturbation). The planner re-plans from the measured
     state every period and still arrives at the target at ``duration``; a fixed plan would end off
     by ``kick·(duration − kick_time)`` (``q_not_replanned``)."""
-    from ..supraspinal.planner import MinimumJerkPlanner
-
     j = _index(JOINT_NAMES, joint, "joint")
     q0 = initial_joint_angles()
     target = q0.copy()
@@ -267,7 +262,6 @@ STANCE_LOGS = ("muscles.force", "muscles.fiber_length", "stretch_reflex.stimulat
 @dataclass
 class RecordedWalk:
     """:func:`record_walk`: the block-diagram walk's logs (name → (n, size)), sampled every period."""
-
     t: np.ndarray
     logs: dict
     period: float
@@ -278,13 +272,6 @@ class RecordedWalk:
 def record_walk(duration_s: float = 2.0, params: str = "drake", log: Sequence[str] = STANCE_LOGS) -> RecordedWalk:
     """``duration_s`` of the default walk (parameter set ``params``), block diagram, with the block
     outputs ``log`` recorded by name (:func:`walker.diagrams.build_walker`), every period."""
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.framework import DiagramBuilder
-
-    from ..diagrams import build_walker
-    from .gait_analysis import heel_strike_indices
-    from .walking import build_options, initial_options, walk_scenario
-
     scn = walk_scenario(params, duration_s=duration_s, controller="block_diagram")
     opts = build_options(scn)
     opts["log_period"] = scn.period_s
@@ -303,7 +290,6 @@ def record_walk(duration_s: float = 2.0, params: str = "drake", log: Sequence[st
 @dataclass
 class StanceReplay:
     """:func:`replay_stance`: per sample, one leg's stance stimulation (n, 11) and its modules (n, 7, 11)."""
-
     leg: str
     t: np.ndarray
     stimulation: np.ndarray
@@ -316,8 +302,6 @@ def replay_stance(walk: RecordedWalk, leg: str = "left") -> StanceReplay:
     (muscle force, fibre length, body sensors, swing stimulation) the recorded ones of ``walk``,
     from its default (empty-delay-line) state like the walk's. Its stimulation equals the walk's
     in-loop stance output; ``modules`` holds the seven module contributions at every sample."""
-    from ..spinal.stance_reflexes import DelayedStanceReflexes
-
     stance = DelayedStanceReflexes(leg, walk.period, walk.params)
     drv = BlockDriver(stance, walk.period)
     L = walk.logs
