@@ -47,6 +47,7 @@ class BlockDriver:
     time by the period ``h``. So a loop ``set → output → step`` samples the block as the diagram
     does: outputs at ``t_k`` from the state at ``t_k``, the update from the inputs held at ``t_k``.
     """
+
     def __init__(self, system: System, period: float):
         self.system, self.period = system, float(period)
         self.context = system.CreateDefaultContext()
@@ -74,6 +75,7 @@ class BlockDriver:
 @dataclass
 class MuscleSurface:
     """:func:`muscle_surface`: arrays (n_length, n_load) over the grid of fibre length × load."""
+
     muscle: str
     fiber_length_rel: np.ndarray    # l_ce / l_opt [-]
     fiber_velocity_rel: np.ndarray  # v_ce / v_max [-], negative = shortening
@@ -117,6 +119,7 @@ def muscle_surface(muscle: str = "left_SOL", *, fiber_length_rel=np.linspace(0.4
 @dataclass
 class StepResponse:
     """:func:`muscle_step_response`: per sample (n,)."""
+
     muscle: str
     t: np.ndarray
     stimulation: np.ndarray
@@ -151,6 +154,7 @@ def muscle_step_response(muscle: str = "left_SOL", *, before: float = 0.01, afte
 @dataclass
 class ReflexRamp:
     """:func:`stretch_reflex_ramp`: ``stimulation`` (n_commands, n) for each descending command."""
+
     muscle: str
     t: np.ndarray
     commands: np.ndarray      # u [m]
@@ -200,6 +204,7 @@ def stretch_reflex_ramp(muscle: str = "left_VAS", *, commands: Sequence[float] =
 @dataclass
 class PlannerRun:
     """:func:`planner_replan`: the planned joint's trajectory (n,) with and without the kick."""
+
     joint: str
     t: np.ndarray
     target: float
@@ -262,6 +267,7 @@ STANCE_LOGS = ("muscles.force", "muscles.fiber_length", "stretch_reflex.stimulat
 @dataclass
 class RecordedWalk:
     """:func:`record_walk`: the block-diagram walk's logs (name → (n, size)), sampled every period."""
+
     t: np.ndarray
     logs: dict
     period: float
@@ -290,6 +296,7 @@ def record_walk(duration_s: float = 2.0, params: str = "drake", log: Sequence[st
 @dataclass
 class StanceReplay:
     """:func:`replay_stance`: per sample, one leg's stance stimulation (n, 11) and its modules (n, 7, 11)."""
+
     leg: str
     t: np.ndarray
     stimulation: np.ndarray
