@@ -98,3 +98,26 @@ def test_walk_cli_accepts_both_controllers(tmp_path):
     # the same walk either way
     a, b = (json.loads((tmp_path / c / "summary.json").read_text())["distance_m"] for c in ("block_diagram", "fused"))
     assert a == pytest.approx(b, abs=1e-9)
+
+
+def test_fused_controller_reproduces_the_block_diagram_with_the_obstacle_override():
+    """The eq. (24) override (walker.supraspinal.obstacle) in both forms: step 1 (the first left swing,
+    from the right heel strike at ~0.5 s) over a 0.25-m box, trail step 2 (right) too; over the first
+    second the two controllers agree to 1e-9 and the target is eq. (24)'s in that early swing only."""
+    from walker.supraspinal.obstacle import eq24_targets, override_vector
+
+    ov = override_vector(1, "over", 0.30)
+    logs = {}
+    for controller in ("block_diagram", "fused"):
+        wd, sim = W.make_simulator(_scenario(controller), obstacle_override=ov)
+        sim.AdvanceTo(1.0)
+        logs[controller] = {k: lg.FindLog(sim.get_context()).data().T.copy() for k, lg in wd.loggers.items()}
+    for name in logs["block_diagram"]:
+        np.testing.assert_allclose(logs["fused"][name], logs["block_diagram"][name], rtol=0, atol=1e-9, err_msg=name)
+    fsm, tgt = logs["fused"]["fsm_state"][:, 0], logs["fused"]["target"]
+    early_left = fsm == 2.0  # early left swing = step 1's early swing within the first second
+    early_s = 0.6 * _scenario("fused").step_duration_s  # StepDur·0.6 of the parameter set
+    assert abs(early_left.sum() - round(early_s / 1e-3)) <= 1  # one early swing of 1-ms samples
+    hp, _, k, a = eq24_targets("over", 0.30)
+    np.testing.assert_array_equal(tgt[early_left][:, [0, 2, 3]], np.tile([hp, k, a], (early_left.sum(), 1)))
+    assert not np.any(np.isclose(tgt[~early_left][:, 0], hp))  # elsewhere the balance law's hip target

@@ -39,6 +39,7 @@ from pydrake.systems.primitives import (Adder, ConstantVectorSource, Demultiplex
 
 from .body import plant as body_mod
 from .body.plant import Body
+from .body.obstacles import ObstacleContactMonitor, add_obstacle_monitor
 from .body.perturbation import PushPulse
 from .model.params import N_JOINTS, N_MUSCLES, initial_joint_angles, mat_file, raw
 from .muscles.equilibrium import equilibrium_muscle_state
@@ -53,6 +54,7 @@ from .spinal.stretch_reflex import StretchReflex
 from .supraspinal.balance import BalanceControl
 from .supraspinal.internal_model import (AUTHORS_FIXED_ITERATIONS, ForceDistribution, InverseDynamics, InverseMuscleModel,
                                          distribute_forces)
+from .supraspinal.obstacle import ObstacleTargetOverride
 from .supraspinal.planner import MinimumJerkPlanner
 from .supraspinal.schedule import MovementSchedule
 from .supraspinal.state_machine import STEP_DURATION, GaitStateMachine
@@ -205,9 +207,11 @@ def _pass(b: DiagramBuilder, name: str, size: int):
 
 
 def _body_layer(period: float, *, fixed_trunk: bool, trunk_height: float = 1.5, contact_solver: str | None = None,
-                ground: str = "half_space", push: bool = False, external_torque: bool = False, log: Sequence[str] = ()):
+                ground: str = "half_space", push: bool = False, external_torque: bool = False, log: Sequence[str] = (),
+                obstacles=()):
     """Body (MODEL_SPEC §2): plant and scene graph, soft joint limits, the joint-state selections and
-    (``push``) the :class:`walker.body.perturbation.PushPulse` on the trunk.
+    (``push``) the :class:`walker.body.perturbation.PushPulse` on the trunk; with ``obstacles``, the boxes
+    (:mod:`walker.body.obstacles`) and their ``obstacle_monitor``.
 
     Inputs ``muscle_torque`` (8), ``joint_torque`` (8, added to it, ``external_torque``) and (without
     ``push``) ``applied_spatial_force``; outputs ``plant_state``, ``joint_state`` (16: q, q̇), ``joint_acceleration`` (8).
@@ -219,8 +223,10 @@ def _body_layer(period: float, *, fixed_trunk: bool, trunk_height: float = 1.5, 
                                  ground=False)
     else:
         body = body_mod.add_body(b, time_step=period, fixed_trunk=False, ground=True, contact_approximation=contact_solver,
-                                 ground_shape=ground)
+                                 ground_shape=ground, obstacles=obstacles)
     plant = body.plant
+    if obstacles:
+        add_obstacle_monitor(b, body, period)
     joints = b.AddNamedSystem("joint_state", body.joint_state_selector())
     b.Connect(plant.get_state_output_port(), joints.get_input_port())
     sel_acc = np.zeros((N_JOINTS, plant.num_velocities()))
@@ -310,7 +316,7 @@ def _sensor_layer(body, period: float, *, state_estimate_tau: float, state_estim
 
 def _supraspinal_layer(period: float, *, force_distribution: str, distribution_iterations=None, distribution_exclude=(),
                        limit_aware: bool = False, torque_lead=0.0, schedule=None, fsm=None, balance=None,
-                       log: Sequence[str] = ()):
+                       log: Sequence[str] = (), obstacle_override=None):
     """Supraspinal layer (MODEL_SPEC §6): the movement goals (a ``schedule`` for the fixed trunk,
     state machine + balance control for walking), the minimum-jerk planner and the internal model
     (inverse dynamics, force distribution, inverse muscle model).
@@ -337,10 +343,16 @@ def _supraspinal_layer(period: float, *, force_distribution: str, distribution_i
         b.ExportInput(balance.GetInputPort("body_sensors"), "body_sensors")
         b.Connect(fsm.GetOutputPort("left_stance"), balance.GetInputPort("left_stance"))
         b.Connect(fsm.GetOutputPort("early"), balance.GetInputPort("early"))
-        b.Connect(balance.GetOutputPort("target"), planner.GetInputPort("target"))
+        target = balance.GetOutputPort("target")
+        if obstacle_override is not None:  # eq. (24) targets of scheduled steps (walker.supraspinal.obstacle)
+            ov = b.AddNamedSystem("obstacle_override", ObstacleTargetOverride(obstacle_override))
+            b.Connect(target, ov.GetInputPort("target"))
+            for name in ("phase", "left_stance", "early"):
+                b.Connect(fsm.GetOutputPort(name), ov.GetInputPort(name))
+            target = ov.GetOutputPort("target")
+        b.Connect(target, planner.GetInputPort("target"))
         b.Connect(fsm.GetOutputPort("phase"), planner.GetInputPort("phase"))
         b.Connect(fsm.GetOutputPort("swing_mask"), planner.GetInputPort("swing_mask"))
-        target = balance.GetOutputPort("target")
         for name in ("left_stance", "trailing_stance"):
             b.ExportOutput(fsm.GetOutputPort(name), name)
         b.ExportOutput(fsm.GetOutputPort("state"), "fsm_state")
@@ -445,7 +457,8 @@ def _add_layers(builder, period, *, fixed_trunk: bool, trunk_height: float = 1.5
                 push: bool = False, muscle_substeps=None, force_distribution="as_built",
                 state_estimate_tau=STATE_ESTIMATE_TAU, state_estimate_x0=None, distribution_iterations=None,
                 distribution_exclude=(), limit_aware=False, torque_lead=0.0, schedule=None, fsm=None, balance=None,
-                params=None, external_torque: bool = False, log: Sequence[LogName] = ()):
+                params=None, external_torque: bool = False, log: Sequence[LogName] = (), obstacle_override=None,
+                obstacles=()):
     """One sub-diagram per layer (:data:`LAYERS`) in ``builder``, wired through their named ports.
 
     Returns the layers (name -> sub-diagram), the :class:`walker.body.plant.Body`, the leaf
@@ -455,14 +468,14 @@ def _add_layers(builder, period, *, fixed_trunk: bool, trunk_height: float = 1.5
     log = [_log_key(name) for name in log]
     body_d, body, joints, qdd, pulse = _body_layer(period, fixed_trunk=fixed_trunk, trunk_height=trunk_height,
                                                    contact_solver=contact_solver, ground=ground, push=push,
-                                                   external_torque=external_torque, log=log)
+                                                   external_torque=external_torque, log=log, obstacles=obstacles)
     mus_d, geometry, muscles, torques = _muscle_layer(period, muscle_substeps, log)
     sen_d, estimate = _sensor_layer(body, period, state_estimate_tau=state_estimate_tau, state_estimate_x0=state_estimate_x0,
                                     trunk_height=trunk_height, log=log)
     sup_d, planner, inv_dyn, dist, inv_mus, lead = _supraspinal_layer(
         period, force_distribution=force_distribution, distribution_iterations=distribution_iterations,
         distribution_exclude=distribution_exclude, limit_aware=limit_aware, torque_lead=torque_lead, schedule=schedule,
-        fsm=fsm, balance=balance, log=log)
+        fsm=fsm, balance=balance, log=log, obstacle_override=obstacle_override)
     spi_d, reflex = _spinal_layer(period, walking=not fixed_trunk, params=params, log=log)
     L = {}
     for name, d in zip(LAYERS, (sen_d, sup_d, spi_d, mus_d, body_d)):
@@ -645,6 +658,8 @@ class WalkerDiagram:
     layers: dict[str, Diagram] = field(default_factory=dict)
     scene_graph: SceneGraph | None = None
     inputs: dict[str, InputPort] = field(default_factory=dict)
+    #: the :class:`walker.body.obstacles.ObstacleContactMonitor` (``build_walker(obstacles=...)``), else None
+    obstacle_monitor: ObstacleContactMonitor | None = None
 
     def initialize(self, context, *, reflex_filters: str = "as_built", forward_speed: float | None = None,
                    udot_start: str = "zero"):
@@ -710,7 +725,8 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
                  state_estimate_start: str = "as_built", step_duration: float | None = None,
                  double_support: float = 0.0, push: bool = False, ground: str = "half_space",
                  distribution_iterations: int | None = None, builder: DiagramBuilder | None = None,
-                 log: Sequence[LogName] = (), external_torque: bool = False) -> WalkerDiagram:
+                 log: Sequence[LogName] = (), external_torque: bool = False, obstacle_override=None,
+                 obstacles=()) -> WalkerDiagram:
     """The walking model (MODEL_SPEC §1.2): free body on the ground, spinal and supraspinal layers.
 
     Signal flow in addition to :func:`build_fixed_trunk`::
@@ -743,6 +759,12 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
     ``loggers``; an unknown name is an error that lists the valid ones (:func:`loggable_outputs`).
     ``external_torque``: a free input of 8 joint torques [N·m] added to the muscle and joint-limit
     torques (``inputs["joint_torque"]``).
+    ``obstacle_override``: eq. (24) targets for the early swing of a scheduled lead step (and the trail
+    step) (:func:`walker.supraspinal.obstacle.override_vector`), an
+    :class:`walker.supraspinal.obstacle.ObstacleTargetOverride` block between ``balance_control`` and
+    the planner in the supraspinal layer; None (default) = as built, no block. ``obstacles``: boxes
+    welded to the world (:class:`walker.body.obstacles.ObstacleBox`), colliding with the feet and
+    shanks (:func:`walker.body.plant.add_body`), and the body layer's ``obstacle_monitor``; none by default.
     """
     check_contact_solver(contact_solver)
     x0 = state_estimate_initial(state_estimate_start)
@@ -755,7 +777,8 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
     L, body, core, pulse = _add_layers(builder, period, fixed_trunk=False, contact_solver=contact_solver, ground=ground,
                                        push=push, muscle_substeps=muscle_substeps, force_distribution=force_distribution,
                                        state_estimate_x0=x0, distribution_iterations=distribution_iterations, fsm=fsm,
-                                       balance=balance, params=params, external_torque=external_torque, log=log)
+                                       balance=balance, params=params, external_torque=external_torque, log=log,
+                                       obstacle_override=obstacle_override, obstacles=obstacles)
     loggers = _log(builder, {
         "plant_state": L["body"].GetOutputPort("plant_state"),
         "contact": L["sensors"].GetOutputPort("contact"),
@@ -768,7 +791,9 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
     }, period if log_period is None else log_period)
     loggers.update(add_named_logs(builder, L, log, period if log_period is None else log_period))
     diagram, inputs = finish_diagram(builder, own, "walker", *_free_inputs(L["body"]))
-    return WalkerDiagram(diagram, body, body.plant, core, fsm, balance, loggers, period, pulse, L, body.scene_graph, inputs)
+    monitor = L["body"].GetSubsystemByName("obstacle_monitor") if obstacles else None
+    return WalkerDiagram(diagram, body, body.plant, core, fsm, balance, loggers, period, pulse, L, body.scene_graph, inputs,
+                         monitor)
 
 
 def write_diagrams(out_dir) -> list:

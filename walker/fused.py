@@ -75,6 +75,7 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Inpu
 from pydrake.systems.primitives import Demultiplexer, LogVectorOutput, VectorLogSink
 
 from .body import plant as body_mod
+from .body.obstacles import ObstacleContactMonitor, add_obstacle_monitor
 from .body.perturbation import PushPulse
 from .body.kinematics import FOOT_ROWS as _FOOT_ROWS, THIGH_ROWS, chain_kinematics, mat3_into, mat_vec
 from .body.plant import R_WM, Body, _joint_limit_kernel
@@ -90,6 +91,7 @@ from .spinal.stance_reflexes import ROW_SIZE, DelayedStanceReflexes, _delayed_st
 from .spinal.stretch_reflex import S_SW_MAX, S_SW_MIN, StretchReflex, _reflex_filter_step, _reflex_output
 from .supraspinal import minjerk
 from .supraspinal.balance import BalanceControl, _balance_step, swing_targets
+from .supraspinal.obstacle import OVERRIDE_SIZE, apply_override, check_override
 from .supraspinal.internal_model import (FL_FV_FLOOR, FORCE_DISTRIBUTION_METHODS, InverseDynamics, _MC, _base_state_into,
                                          _inverse_muscle, _scatter_joints, distribute_forces, leg_inverse_dynamics)
 from .supraspinal.planner import ACCEL_LIMIT, FREEZE_BELOW
@@ -159,7 +161,7 @@ FLOAT_BLOCKS = (
     ("R_MW", (3, 3)), ("points", (3, 4)), ("R_WM", (3, 3)), ("rR_PF", (8, 3, 3)), ("rp_PF", (8, 3)),
     ("raxes", (8, 3)), ("rR_MB", (8, 3, 3)), ("rp_MB", (8, 3)), ("rmass", (8,)), ("rcom", (8, 3)), ("rI", (8, 3, 3)),
     ("ra_trunk", (3,)), ("F_max", (_NM,)), ("q_min", (_NJ,)), ("q_max", (_NJ,)), ("p", (53,)), ("inv_lopt_l", (_NL,)),
-    ("inv_lopt_r", (_NL,)), ("mus", (2,)), ("xc0", (-1,)),
+    ("inv_lopt_r", (_NL,)), ("mus", (2,)), ("obstacle", (OVERRIDE_SIZE,)), ("xc0", (-1,)),
 )
 #: the int blocks of ``ci``, in order, with their sizes
 INT_BLOCKS = (("ic", N_IC), ("qj", _NJ), ("vj", _NJ), ("q_index", _NJ), ("cqi", _NJ), ("cxvi", _NJ), ("cvi", _NJ),
@@ -176,7 +178,7 @@ def _offsets(sizes):
 
 # offsets of the blocks: compile-time constants of the kernels (slicing with constants costs nothing to compile)
 (O_FC, O_RPF, O_PPF, O_AXES, O_RMB, O_PMB, O_RMW, O_POINTS, O_RWM, O_RRPF, O_RPPF, O_RAXES, O_RRMB, O_RPMB, O_RMASS, O_RCOM,
- O_RI, O_RATR, O_FMAX, O_QMIN, O_QMAX, O_P, O_LOPTL, O_LOPTR, O_MUS, O_XC0) = _offsets(
+ O_RI, O_RATR, O_FMAX, O_QMIN, O_QMAX, O_P, O_LOPTL, O_LOPTR, O_MUS, O_OBST, O_XC0) = _offsets(
     [int(np.prod(shape)) if shape != (-1,) else 0 for _, shape in FLOAT_BLOCKS])
 (J_IC, J_QJ, J_VJ, J_QINDEX, J_CQI, J_CXVI, J_CVI, J_RQI, J_RQD, J_BACKS, J_CHAIN) = _offsets([n for _, n in INT_BLOCKS])
 
@@ -269,6 +271,8 @@ def fused_signals_into(w, xp, c, cf, ci):
     w[W_TRAIL] = trailing
     # balance control target (feedthrough from the FSM flags)
     w[W_TARGET:W_TARGET + 3 * _NJ] = swing_targets(c[C_BAL], c[C_BAL + 1], left, early, p)
+    # obstacle avoidance: eq. (24) targets in scheduled early swings (ObstacleTargetOverride; off = phase ids -1)
+    apply_override(w[W_TARGET:W_TARGET + 3 * _NJ], c[C_FSM + 2], left, early, cf[O_OBST:O_OBST + OVERRIDE_SIZE])
     # planner output (state)
     dacc = c[C_DACC:C_DACC + _NJ]
     w[W_DACC:W_DACC + _NJ] = dacc
@@ -411,7 +415,8 @@ class FusedController(LeafSystem):
     """
 
     def __init__(self, body, period: float, *, muscle_substeps: int | None, force_distribution: str, params,
-                 state_estimate_x0, step_duration: float, double_support: float, distribution_iterations: int | None = None):
+                 state_estimate_x0, step_duration: float, double_support: float, distribution_iterations: int | None = None,
+                 obstacle_override=None):
         super().__init__()
         if force_distribution not in FORCE_DISTRIBUTION_METHODS or FORCE_DISTRIBUTION_METHODS[force_distribution] is None:
             allowed = [k for k, v in FORCE_DISTRIBUTION_METHODS.items() if v is not None]
@@ -466,7 +471,7 @@ class FusedController(LeafSystem):
                       xc0=inv_dyn._x0, R_WM=inv_dyn._R_WM_np, rR_PF=rR_PF, rp_PF=rp_PF, raxes=raxes, rR_MB=rR_MB, rp_MB=rp_MB,
                       rmass=rmass, rcom=rcom, rI=rI, ra_trunk=ra_trunk, F_max=_MC.F_max, q_min=lim.q_min, q_max=lim.q_max,
                       p=p, inv_lopt_l=stance["left"]._inv_lopt, inv_lopt_r=stance["right"]._inv_lopt,
-                      mus=[float(_MC.h), float(_MC.K_l)])
+                      mus=[float(_MC.h), float(_MC.K_l)], obstacle=check_override(obstacle_override))
         ints = dict(ic=ic, qj=body.q_joint_index, vj=body.v_joint_index, q_index=q_index, cqi=inv_dyn._qi,
                     cxvi=inv_dyn._nq + inv_dyn._vi, cvi=inv_dyn._vi, rnea_qi=rqi, rnea_qd=rqd, backs=self._backs,
                     chain=[iq, iv])
@@ -582,6 +587,8 @@ class FusedWalkerDiagram:
     #: the :class:`walker.body.perturbation.PushPulse` on the trunk (``push=True``), else None
     push: PushPulse | None = None
     inputs: dict[str, InputPort] = field(default_factory=dict)
+    #: the :class:`walker.body.obstacles.ObstacleContactMonitor` (with ``obstacles``), else None
+    obstacle_monitor: ObstacleContactMonitor | None = None
 
     def initialize(self, context, *, reflex_filters: str = "as_built", forward_speed: float | None = None,
                    udot_start: str = "zero"):
@@ -597,7 +604,8 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = body_mod.D
                        force_distribution: str = "as_built", params=None, log_period: float | None = None,
                        state_estimate_start: str = "as_built", step_duration: float | None = None,
                        double_support: float = 0.0, push: bool = False, ground: str = "half_space",
-                       distribution_iterations: int | None = None, builder: DiagramBuilder | None = None) -> FusedWalkerDiagram:
+                       distribution_iterations: int | None = None, builder: DiagramBuilder | None = None,
+                       obstacle_override=None, obstacles=()) -> FusedWalkerDiagram:
     """The walking model of :func:`walker.diagrams.build_walker` (same arguments, same trajectories)
     with the controller as one :class:`FusedController`.
 
@@ -613,6 +621,8 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = body_mod.D
     ``builder``: add into this caller's builder instead of building (``diagram`` None). The fused
     controller has no per-block ports: there is no ``log=`` of block outputs (use
     :func:`walker.diagrams.build_walker` for those), its logged signals are :data:`LOGGED`.
+    ``obstacle_override`` and ``obstacles`` as in :func:`walker.diagrams.build_walker` (the override
+    is a constant of the compiled kernel, :func:`walker.supraspinal.obstacle.apply_override`).
     """
     check_contact_solver(contact_solver)
     x0 = state_estimate_initial(state_estimate_start)
@@ -620,12 +630,13 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = body_mod.D
     if own:
         builder = DiagramBuilder()
     body = body_mod.add_body(builder, time_step=period, fixed_trunk=False, ground=True, contact_approximation=contact_solver,
-                             ground_shape=ground)
+                             ground_shape=ground, obstacles=obstacles)
     plant = body.plant
     ctrl = builder.AddNamedSystem("controller", FusedController(
         body, period, muscle_substeps=muscle_substeps, force_distribution=force_distribution, params=params,
         state_estimate_x0=x0, step_duration=STEP_DURATION if step_duration is None else step_duration,
-        double_support=double_support, distribution_iterations=distribution_iterations))
+        double_support=double_support, distribution_iterations=distribution_iterations,
+        obstacle_override=obstacle_override))
     builder.Connect(plant.get_state_output_port(), ctrl.plant_state_port)
     builder.Connect(plant.get_generalized_acceleration_output_port(), ctrl.generalized_acceleration_port)
     # C++ split: [logged signals, other block outputs, generalized force]; ONE logger for all the logged
@@ -648,6 +659,7 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = body_mod.D
     if push:
         pulse = builder.AddNamedSystem("push", PushPulse(body.trunk.index(), period))
         builder.Connect(pulse.GetOutputPort("spatial_force"), plant.get_applied_spatial_force_input_port())
+    monitor = add_obstacle_monitor(builder, body, period) if obstacles else None
     diagram, inputs = finish_diagram(builder, own, "walker_fused", None if push else plant.get_applied_spatial_force_input_port(),
                                      None)
-    return FusedWalkerDiagram(diagram, body, plant, ctrl, loggers, period, pulse, inputs)
+    return FusedWalkerDiagram(diagram, body, plant, ctrl, loggers, period, pulse, inputs, monitor)

@@ -193,6 +193,10 @@ class Body:
     foot_frames: dict
     contact_geometries: dict = field(default_factory=dict)
     ground_geometry: GeometryId | None = None
+    #: obstacle boxes (:mod:`walker.body.obstacles`): their geometry ids, and the feet/shank boxes
+    #: that collide with them (``{"left_foot": id, ...}``); empty without obstacles
+    obstacle_geometries: tuple = ()
+    limb_geometries: dict = field(default_factory=dict)
 
     # ---- index maps as systems ------------------------------------------------------
     @property
@@ -428,6 +432,7 @@ def add_body(
     contact_approximation: str = DEFAULT_CONTACT_SOLVER,
     stiction_tolerance: float | None = None,
     ground_shape: str = "half_space",
+    obstacles=(),
 ) -> Body:
     """Add the walker plant and scene graph to ``builder`` (MODEL_SPEC §2).
 
@@ -450,6 +455,9 @@ def add_body(
             motion (to 3e-13 rad over 2 s of the centre-out study on Drake 1.51.1).
         stiction_tolerance: TAMSI's friction regularisation [m/s]; default the spec's
             critical velocity v_c = 0.01 m/s (§2.7).
+        obstacles: :class:`walker.body.obstacles.ObstacleBox` es welded to the world; with any,
+            the feet and shanks get collision boxes that touch only the obstacles
+            (:func:`walker.body.obstacles.register_obstacles`). None by default (as built).
 
     Returns:
         :class:`Body`. Point contact, gravity 9.81 m/s² along model −y (Drake −z),
@@ -493,6 +501,11 @@ def add_body(
             world, RigidTransform([0, 0, -0.05]), Box(20.0, 20.0, 0.1), "ground_visual",
             np.array([0.75, 0.75, 0.7, 1.0]),
         )
+    obstacle_ids, limb_ids = (), {}
+    if obstacles:
+        from .obstacles import register_obstacles
+
+        obstacle_ids, limb_ids = register_obstacles(plant, model_instance, list(obstacles), ground_proximity_properties())
     plant.Finalize()
 
     body = _make_body(plant, scene_graph, model_instance, fixed_trunk)
@@ -502,6 +515,11 @@ def add_body(
         frame_id = plant.GetBodyFrameIdOrThrow(plant.GetBodyByName(f"{leg}_foot", model_instance).index())
         by_name = {inspector.GetName(g).split("::")[-1]: g for g in inspector.GetGeometries(frame_id)}
         body.contact_geometries[leg] = tuple(by_name[f"{leg}_{p}"] for p in CONTACT_POINTS)
+    if obstacles:
+        from .obstacles import filter_limb_boxes
+
+        filter_limb_boxes(scene_graph, limb_ids, [ground_id] + [g for ids in body.contact_geometries.values() for g in ids])
+        body.obstacle_geometries, body.limb_geometries = tuple(obstacle_ids), dict(limb_ids)
     return body
 
 

@@ -172,13 +172,17 @@ def initial_options(scn: WalkScenario) -> dict:
     return dict(reflex_filters=scn.reflex_filters, forward_speed=scn.initial_speed_m_s, udot_start=scn.reflex_udot_start)
 
 
-def make_simulator(scn: WalkScenario, push: bool = False):
+def make_simulator(scn: WalkScenario, push: bool = False, *, obstacle_override=None, obstacles=()):
     """``(WalkerDiagram or FusedWalkerDiagram, Simulator)`` of ``scn``, built (``scn.controller``) and
     initialised (every scenario field that shapes the diagram or its initial state is applied here,
     for :func:`simulate_walk` and the benchmark alike: :func:`build_options`, :func:`initial_options`).
-    ``push``: with a trunk push source (:mod:`walker.body.perturbation`, the diagram's ``push``)."""
+    ``push``: with a trunk push source (:mod:`walker.body.perturbation`, the diagram's ``push``).
+    ``obstacle_override``, ``obstacles``: the diagram's (:func:`walker.diagrams.build_walker`;
+    :mod:`walker.studies.obstacle`)."""
     build = build_fused_walker if scn.controller == "fused" else build_walker
-    wd = build(**build_options(scn), push=push)
+    extra = {} if obstacle_override is None and not obstacles else dict(obstacle_override=obstacle_override,
+                                                                        obstacles=tuple(obstacles))
+    wd = build(**build_options(scn), push=push, **extra)
     sim = Simulator(wd.diagram)
     wd.initialize(sim.get_mutable_context(), **initial_options(scn))
     sim.Initialize()
