@@ -8,6 +8,7 @@
     walker tune [--objective NAME] [--params NAME ...] [--workers W | --scheduler ADDRESS] [--out DIR] [--resume] ...
     walker push [--direction D ...] [--onsets N] [--params NAME] [--workers W] [--out DIR] [--set key=value ...]
     walker robustness [--params NAME] [--workers W] [--quick] [--resume] [--out DIR] [--set key=value ...]
+    walker obstacle [--strategy over|around ...] [--params NAME] [--workers W] [--out DIR] [--set key=value ...]
 
 Each command imports its study when it runs (the lazy imports below): a command loads and
 compiles only what it needs (the studies, their diagrams and compiled kernels are heavy).
@@ -128,6 +129,12 @@ def _robustness(args) -> int:
     return run_cli(args)
 
 
+def _obstacle(args) -> int:
+    from .studies.obstacle import run_cli
+
+    return run_cli(args)
+
+
 def _diagram(args) -> int:
     from .diagrams import write_diagrams  # lazy: see the module docstring
 
@@ -199,6 +206,21 @@ def main(argv=None) -> int:
                    help="override a field, e.g. --set walk.contact_solver=sap --set push.onsets=2")
     r.add_argument("--out", help="output folder (default runs/robustness)")
     r.set_defaults(func=_robustness)
+    o = sub.add_parser(
+        "obstacle", help="obstacle avoidance: step over boxes of rising height and around boxes of rising width (paper Fig. 6)",
+        description="Eq. (24) targets for one scheduled step (walker/supraspinal/obstacle.py) and a box in the scene "
+                    "(walker/body/obstacles.py); heights 15/20/25 cm then higher until a failure, widths 5/10 cm medially "
+                    "and laterally then wider. Writes summary.json, trials.csv, obstacle_fig6.png. Definitions: "
+                    "walker/studies/obstacle.py.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    o.add_argument("--strategy", action="append", metavar="{over,around}", help="repeat; default both")
+    o.add_argument("--params", default="drake", help="controller parameter set or YAML file, as for walker walk")
+    o.add_argument("--workers", type=int, default=2, help="worker processes (1 = in this process)")
+    o.add_argument("--scenario", help="YAML scenario file (see scenario.yaml in any output folder)")
+    o.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scenario field, e.g. --set margin_m=0.03 --set step=16")
+    o.add_argument("--out", help="output folder (default runs/obstacle)")
+    o.set_defaults(func=_obstacle)
     args = ap.parse_args(argv)
     return args.func(args)
 
