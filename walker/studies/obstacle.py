@@ -33,7 +33,8 @@ and the obstacle; < 0 = penetration); the swing foot's ball **deviation** from t
 the step start to the swing foot's heel strike (vertical for step-over, medial-positive for
 step-around; figure in the style of Fig. 6); **steps to recover**: as ``walker push`` (step length,
 width and stride speed inside mean ± max(recovery_sd·SD, floor) of the ``reference_steps`` steps
-before the obstacle step, the steps counted from the obstacle step's start). The control walk's own
+before the obstacle step and the control walk's steps after it, the steps counted from the obstacle
+step's start). The control walk's own
 fate over the same window is reported beside it (the gait may fall for reasons unrelated to the
 obstacle).
 
@@ -253,11 +254,15 @@ class ObstacleTrials:
         ref = step_measures(recs)[-scn.reference_steps:]
         if len(ref) < 3:
             raise RuntimeError(f"fewer than 3 steps before step {scn.step}; raise step")
-        self.band = recovery_band(ref, scn)
         self.heading = _unit_heading(recs)
         # the control walk: on from the step without obstacle
         _clear_logs(wd, self.ctx)
         reason = advance_monitored(self.sim, self.t_step + scn.after_s, stop)
+        # "normal" = the unobstructed gait: the reference steps before the step and the control walk's
+        # steps after it (a 3-SD band of the steps before alone excludes some of the control's own steps)
+        self.band = None
+        control = self._outcome(wd, self.ctx, reason)
+        self.band = recovery_band(ref + control["step_measures"], scn)
         self.control = self._outcome(wd, self.ctx, reason)
         tc, xc = self.control["t"], self.control["x"]
         both = ball_paths(wd.body, xc)
@@ -311,7 +316,8 @@ class ObstacleTrials:
         return {"t": t, "x": x, "c": c, "fell": fell, "fall_reason": reason,
                 "fall_after_step_s": float(ctx.get_time() - self.t_step) if fell else None,
                 "steps_after": len(after),
-                "steps_to_recover": None if fell else steps_to_recover(after, self.band, self.scn.recovery_hold_steps),
+                "steps_to_recover": (None if fell or self.band is None
+                                     else steps_to_recover(after, self.band, self.scn.recovery_hold_steps)),
                 "step_measures": after}
 
     def box(self, strategy: str, size: float) -> ObstacleBox:
@@ -511,7 +517,9 @@ DEFINITIONS = {
     "peak_deviation_m": "largest |swing ball - reference ball| from the step start to the swing heel strike, with its sign: "
                         "vertical (up +) for step-over, medial (+) / lateral (-) for step-around",
     "steps_to_recover": "as walker push: j - 1 for the first step j after the obstacle step's start from which every step "
-                        "is in the band of the reference steps; null = not back within after_s (or fell)",
+                        "(length, width, stride speed) is in mean +- max(recovery_sd SD, floor) of the unobstructed steps (the "
+                        "reference_steps before the obstacle step and the control walk's steps after it); null = not back "
+                        "within after_s (or fell)",
     "largest_cleared": "largest size of the ladder whose trial and every smaller one cleared (max_*_cleared_m)",
     "lead_cleared": "no touch by the lead (scheduled) leg's foot or shank, whatever the trail leg did and whether or not "
                     "the walker fell later (max_*_cleared_lead_limb_m: the paper's Fig. 6 measures only the lead foot and "
@@ -560,7 +568,7 @@ def write_trials_csv(path: Path, ladders: list) -> None:
                 w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
 
 
-def plot_fig6(path, ladders: list):
+def plot_fig6(path, ladders: list, early_s: float = 0.3):
     """Paper Fig. 6 style: (A) vertical deviation of the swing ball from the unobstructed path when
     stepping over, per height; (B) medial(+)/lateral(−) deviation when stepping around, per width."""
     from .plots import _save, plt
@@ -576,15 +584,17 @@ def plot_fig6(path, ladders: list):
             if not tr["t_s"]:
                 continue
             col = cmap(j / max(len(trials) - 1, 1))
-            ls = "-" if r["cleared"] else ":"
-            lab = f"{100 * r['size_m']:.0f} cm" + ("" if r["cleared"] else " (failed)")
+            ls = "-" if r["lead_cleared"] else ":"
+            note = "lead touched" if not r["lead_cleared"] else "trail touched" if r["trail_touched"] else ""
+            note = ", ".join([n for n in (note, "fell" if r["fell"] else "") if n])
+            lab = f"{100 * r['size_m']:.0f} cm" + (f" ({note})" if note else "")
             if L["strategy"] == "over":
                 ax[0].plot(tr["t_s"], 100 * np.array(tr["deviation_m"]), color=col, ls=ls, label=lab)
                 ax[1].plot(tr["t_s"], 100 * np.array(tr["height_m"]), color=col, ls=ls, label=lab)
             else:
-                style = dict(color=col, ls=ls if L["side"] == "medial" else "--" if r["cleared"] else ":")
+                style = dict(color=col, ls=ls if L["side"] == "medial" else "--" if r["lead_cleared"] else ":")
                 ax[2].plot(tr["t_s"], 100 * np.array(tr["deviation_m"]), **style, label=f"{L['side']} {lab}")
-    ref = next((L["reference"] for L in ladders if "reference" in L), None)
+    ref = next((L["reference"] for L in ladders if L.get("reference")), None)
     if ref is not None:
         tr = ref["control_trace"]
         t = np.array(tr["t_s"])
@@ -598,15 +608,15 @@ def plot_fig6(path, ladders: list):
     ax[2].set_ylabel("ball medial deviation [cm]")
     for a in ax:
         a.set_xlabel("time from toe-off (step start) [s]")
-        a.axvline(0.3, color="0.7", lw=0.8)
+        a.axvline(early_s, color="0.7", lw=0.8)
         if a.get_legend_handles_labels()[0]:
             a.legend(fontsize=7)
-    return _save(fig, path, dpi=80, title="Obstacle avoidance (paper Fig. 6): swing ball of the obstacle step; "
-                                          "grey line = mid-swing (override ends)")
+    return _save(fig, path, dpi=80, title="Obstacle avoidance (paper Fig. 6): ball of the lead swing foot; dotted = the lead "
+                                          "limb touched the box; grey line = mid-swing (override ends)")
 
 
 def run_obstacle(scn: ObstacleScenario, out_dir, *, workers: int = 1, log=sys.stderr) -> dict:
-    """Run the study; write ``summary.json``, ``trials.csv``, ``obstacle_fig6.png``, ``scenario.yaml``."""
+    """Run the study; write ``summary.json``, ``trials.csv``, ``traces.json``, ``obstacle_fig6.png``, ``scenario.yaml``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     dump_scenario(scn, out / "scenario.yaml")
@@ -617,9 +627,21 @@ def run_obstacle(scn: ObstacleScenario, out_dir, *, workers: int = 1, log=sys.st
     summary["workers"] = workers
     write_trials_csv(out / "trials.csv", ladders)
     (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2))
-    if any("trials" in L for L in ladders):
-        plot_fig6(out / "obstacle_fig6.png", ladders)
+    # the swing-foot traces of every trial (5-ms samples) and of the control walk: the figure's data
+    traces = [{"strategy": L["strategy"], "side": L["side"], "reference": L.get("reference"),
+               "trials": [{k: r[k] for k in ("size_m", "cleared", "lead_cleared", "trail_touched", "fell", "swing_s", "trace")}
+                          for r in L.get("trials", [])]} for L in ladders if "error" not in L]
+    (out / "traces.json").write_text(json.dumps(jsonable(traces)))
+    if traces:
+        plot_fig6(out / "obstacle_fig6.png", traces, 0.6 * scn.walk.step_duration_s)
     return summary
+
+
+def replot(out_dir) -> Path:
+    """Redraw ``obstacle_fig6.png`` of a finished run from its ``traces.json`` and ``scenario.yaml``."""
+    out = Path(out_dir)
+    scn = load_scenario(ObstacleScenario, out / "scenario.yaml")
+    return plot_fig6(out / "obstacle_fig6.png", json.loads((out / "traces.json").read_text()), 0.6 * scn.walk.step_duration_s)
 
 
 def run_cli(args) -> int:
