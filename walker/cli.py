@@ -130,7 +130,7 @@ def _robustness(args) -> int:
 
 
 def _obstacle(args) -> int:
-    from .studies.obstacle import run_cli
+    from .studies.obstacle import run_cli  # lazy: see the module docstring
 
     return run_cli(args)
 

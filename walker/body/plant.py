@@ -59,6 +59,7 @@ from ..model.params import (
     raw,
 )
 from ..model.scenario import ScenarioError
+from .obstacles import filter_limb_boxes, register_obstacles
 from .sdf_gen import CONTACT_POINTS, contact_properties, trunk_spatial_inertia, walker_sdf
 
 #: The discrete contact solvers walker knows (Drake's ``discrete_contact_approximation`` names).
@@ -503,8 +504,6 @@ def add_body(
         )
     obstacle_ids, limb_ids = (), {}
     if obstacles:
-        from .obstacles import register_obstacles
-
         obstacle_ids, limb_ids = register_obstacles(plant, model_instance, list(obstacles), ground_proximity_properties())
     plant.Finalize()
 
@@ -516,8 +515,6 @@ def add_body(
         by_name = {inspector.GetName(g).split("::")[-1]: g for g in inspector.GetGeometries(frame_id)}
         body.contact_geometries[leg] = tuple(by_name[f"{leg}_{p}"] for p in CONTACT_POINTS)
     if obstacles:
-        from .obstacles import filter_limb_boxes
-
         filter_limb_boxes(scene_graph, limb_ids, [ground_id] + [g for ids in body.contact_geometries.values() for g in ids])
         body.obstacle_geometries, body.limb_geometries = tuple(obstacle_ids), dict(limb_ids)
     return body

@@ -57,6 +57,7 @@ import numpy as np
 from ..body.kinematics import FOOT_ROWS, chain_kinematics
 from ..body.obstacles import ObstacleBox
 from ..body.plant import FOOT_COM, failure_reason, world_to_model
+from ..fused import C_FSM
 from ..model.params import LEGS
 from ..model.scenario import ScenarioError, dump_scenario, field, load_scenario
 from ..supraspinal.obstacle import SIDES, eq24_targets, override_vector
@@ -141,8 +142,6 @@ def largest_cleared(trials: list, key: str = "cleared"):
 def _phase_id(wd, ctx) -> float:
     if hasattr(wd, "fsm"):  # block diagram
         return float(wd.fsm.GetMyContextFromRoot(ctx).get_discrete_state(0).get_value()[2])
-    from ..fused import C_FSM
-
     return float(wd.controller.state(wd.controller.GetMyContextFromRoot(ctx))[C_FSM + 2])
 
 
@@ -571,7 +570,7 @@ def write_trials_csv(path: Path, ladders: list) -> None:
 def plot_fig6(path, ladders: list, early_s: float = 0.3):
     """Paper Fig. 6 style: (A) vertical deviation of the swing ball from the unobstructed path when
     stepping over, per height; (B) medial(+)/lateral(−) deviation when stepping around, per width."""
-    from .plots import _save, plt
+    from .plots import _save, plt  # lazy: matplotlib (heavy) only where a figure is drawn, not in the workers
 
     fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
     cmap = plt.get_cmap("viridis")
