@@ -7,6 +7,7 @@ spawned worker → diagram built there → simulation → cost)::
 
     python benchmarks/tuning.py --out benchmarks/results/tuning.json
     python benchmarks/tuning.py --objective walking --out benchmarks/results/tuning_walking.json
+    nice -n 15 python benchmarks/tuning.py --objective walking --note "busy machine" ...  # a shared machine
 
 The walking objective (paper eq. 22–23) starts from ``--param-set`` (default: the default set
 of ``walker walk``) with 20-s walks (``duration_s=20``, the paper's; ``--set duration_s=…``
@@ -16,7 +17,10 @@ changes it), one generation of the paper's population (16). Its JSON adds
 measured mix of falls (a fallen candidate stops early) and with every candidate walking 20 s.
 
 Pool start-up (process spawn, imports, numba caches) is timed separately and kept out of
-the rate: a tuning run starts its pool once. ``parallel_efficiency`` =
+the rate: a tuning run starts its pool once (the warm-up walk of each worker is 0.2 s long).
+The JSON records the controller and contact solver of the base scenario, the Drake version,
+the process's niceness and the 1-min load average before and after (``--note``: free text,
+e.g. that the machine was shared). ``parallel_efficiency`` =
 (rate with 2 workers / rate with 1 worker) / 2; each rate is the best of ``--repeats``
 measurements taken in alternating order.
 """
@@ -73,15 +77,16 @@ def candidates(objective, base, n: int, seed: int):
     return space, [dump_scenario(space.scenario(z)) for z in Z]
 
 
-def measure(objective, scenarios, workers: int, timeout: float) -> dict:
+def measure(objective, scenarios, workers: int, timeout: float, warmup=None) -> dict:
     from walker.tuning.backends import ProcessBackend, Task
 
     backend = ProcessBackend(workers, timeout=timeout)
     t0 = time.perf_counter()
     backend._start(objective)  # spawn + imports + one warm-up call per worker, out of the timing
     startup = time.perf_counter() - t0
-    # one throw-away evaluation per worker: first-call costs (numba cache loads, Drake's first build)
-    warm = [Task(0, -1 - k, scenarios[0]) for k in range(workers)]
+    # one throw-away evaluation per worker: first-call costs (numba cache loads, Drake's first build);
+    # ``warmup`` (default: the first candidate) is a short copy for the walking objective
+    warm = [Task(0, -1 - k, warmup or scenarios[0]) for k in range(workers)]
     backend.run(objective, warm, lambda t, r: None)
     results = []
     t0 = time.perf_counter()
@@ -109,7 +114,10 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=2, help="measurements per worker count (best is reported)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--timeout", type=float, default=600.0)
+    ap.add_argument("--note", default=None, help="a note stored in the JSON (e.g. how busy the machine was)")
     args = ap.parse_args(argv)
+    load_start = os.getloadavg() if hasattr(os, "getloadavg") else None
+    niceness = os.nice(0) if hasattr(os, "nice") else None
 
     from walker.tuning.objectives import get_objective
     from walker.model.scenario import load_scenario
@@ -126,10 +134,15 @@ def main(argv=None) -> int:
         args.candidates = PAPER_POPULATION if obj.name == "walking" else 24
     base = load_scenario(obj.schema, None, overrides)
     space, scenarios = candidates(obj, base, args.candidates, args.seed)
+    warmup = None
+    if obj.name == "walking":  # the first-call costs do not need a 20-s walk
+        from walker.model.scenario import dump_scenario
+
+        warmup = dump_scenario(load_scenario(obj.schema, scenarios[0], ["duration_s=0.2"]))
     runs = {1: [], 2: []}
     for rep in range(args.repeats):  # alternate the order: 1, 2, 2, 1, …
         for w in ((1, 2) if rep % 2 == 0 else (2, 1)):
-            runs[w].append(measure(obj, scenarios, w, args.timeout))
+            runs[w].append(measure(obj, scenarios, w, args.timeout, warmup))
     one, two = (max(runs[w], key=lambda r: r["evals_per_hour"]) for w in (1, 2))
     assert sorted(one["costs"]) == sorted(two["costs"]), "the same candidates must give the same costs"
     res = {
@@ -146,7 +159,13 @@ def main(argv=None) -> int:
                             "2_workers": {k: v for k, v in two.items() if k != "costs"}},
         "evals_per_hour_samples": {f"{w}_worker{'s' if w > 1 else ''}": [r["evals_per_hour"] for r in runs[w]] for w in runs},
         "machine": {"python": platform.python_version(), "processor": platform.machine(), "cpu_count": os.cpu_count(),
-                    "affinity": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None},
+                    "affinity": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
+                    "niceness": niceness,
+                    # 1-min load averages before and after: on a shared machine the absolute rates are low,
+                    # the 2-worker / 1-worker ratio of the same run is what compares
+                    "load_average_1min_start_end": [load_start[0] if load_start else None,
+                                                    os.getloadavg()[0] if hasattr(os, "getloadavg") else None]},
+        "note": args.note,
     }
     if obj.name == "walking":
         res["paper_scale"] = paper_scale(base.duration_s, two, one)
@@ -154,6 +173,7 @@ def main(argv=None) -> int:
 
         res["drake_version"] = drake_version()
         res["contact_solver"] = base.contact_solver
+        res["controller"] = base.controller
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=2) + "\n")
