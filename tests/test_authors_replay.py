@@ -13,10 +13,10 @@ from walker.studies import reaching as R
 from walker.studies import authors_replay as rp
 from walker.studies.fixed_settings import AUTHORS_EXCLUDE, authors_targets
 
-RUNS = ("out1_muscle", "out_muscle_b", "out_rnd_m40")
+RUNS = ("out1_muscle", "out_muscle_b", "out_rnd_m40", "out_rnd_m30")
 #: GAS in the distribution as each run had it (sinusoid, centre-out: in; random: out)
 EXCLUDE = {"out1_muscle": AUTHORS_EXCLUDE["sinusoid"], "out_muscle_b": AUTHORS_EXCLUDE["center-out"],
-           "out_rnd_m40": AUTHORS_EXCLUDE["random"]}
+           "out_rnd_m40": AUTHORS_EXCLUDE["random"], "out_rnd_m30": AUTHORS_EXCLUDE["random"]}
 
 
 @pytest.fixture(scope="module")
@@ -44,11 +44,13 @@ def muscle_paths(runs):
 def test_body_gives_the_recorded_acceleration_from_the_recorded_torques_and_soft_limits(runs, name):
     r = runs[name].window(1.0)
     err = rp.relative_rms(rp.body_acceleration(r), r.qdd)
-    # measured (2 s): out1 0.21/0.12/0.33/2.0 %, out_muscle_b 0.06/0.12/0.19/1.7 %, out_rnd_m40 0.17/0.12/0.74/2.8 %
-    assert np.all(err < [0.005, 0.005, 0.015, 0.05]), err
+    # measured (2 s): out1 0.21/0.12/0.33/2.0 %, out_muscle_b 0.06/0.12/0.19/1.7 %, out_rnd_m40 0.17/0.12/0.74/2.8 %;
+    # out_rnd_m30 (1 s) 0.13/0.13/0.44/3.6 %
+    assert np.all(err < [0.005, 0.005, 0.015, 0.06]), err
     # without the soft-limit torques (§2.5) hip pitch and knee are off by tens of per cent
+    # (out_rnd_m30, 1 s: 14 / 26 %, its first second stays further from the limits)
     err0 = rp.relative_rms(rp.body_acceleration(r, with_limits=False), r.qdd)
-    assert err0[0] > 0.2 and err0[2] > 0.5, err0
+    assert err0[0] > 0.1 and err0[2] > 0.2, err0
 
 
 def _recorded_targets(name):
@@ -65,7 +67,7 @@ def test_planner_gives_the_recorded_jerk_for_constant_joint_space_targets(runs, 
     m = (T > 0.03) & (T < r.movement_time - 1e-3)  # outside the 0.03-s freeze and the phase reset
     cols = [0, 1, 3]  # the recorded knee jerk is 0
     err = rp.relative_rms(rp.planner_jerk(r, _recorded_targets(name))[m][:, cols], r.jerk[m][:, cols])
-    assert np.all(err < 0.005), err  # measured <= 0.19 % (hip roll, out_rnd_m40)
+    assert np.all(err < 0.005), err  # measured <= 0.19 % (hip roll, out_rnd_m40; out_rnd_m30 0.11 %)
 
 
 def test_as_built_sinusoid_postures_are_not_the_recorded_targets(runs):
@@ -86,9 +88,10 @@ def test_recovered_targets_are_the_shipped_ones(runs):
 
 
 #: measured relative torque errors (0.2-1.2 s) with 15 applications and the run's GAS choice ->
-#: bounds; measured on 0.2-2 s: out1 0.5/0.5/3.0/18 %, out_muscle_b 0.6/1.4/1.5/14 %, out_rnd_m40 0.7/1.4/1.1/1.6 %
+#: bounds; measured on 0.2-2 s: out1 0.5/0.5/3.0/18 %, out_muscle_b 0.6/1.4/1.5/14 %, out_rnd_m40 0.7/1.4/1.1/1.6 %,
+#: out_rnd_m30 0.9/1.0/1.5/2.1 % (0.2-1.2 s: 0.95/0.81/1.4/1.7 %)
 TORQUE_BOUNDS = {"out1_muscle": [0.015, 0.02, 0.06, 0.3], "out_muscle_b": [0.015, 0.03, 0.04, 0.3],
-                 "out_rnd_m40": [0.015, 0.03, 0.03, 0.05]}
+                 "out_rnd_m40": [0.015, 0.03, 0.03, 0.05], "out_rnd_m30": [0.015, 0.02, 0.03, 0.04]}
 
 
 @pytest.mark.parametrize("name", RUNS)

@@ -19,18 +19,20 @@ GAS = [MUSCLE_NAMES.index("left_GAS"), MUSCLE_NAMES.index("right_GAS")]
 def test_as_built_stays_the_default_and_authors_fixed_applies_every_ingredient():
     st = effective_setting(R.ReachScenario())
     assert (st.iterations, st.exclude, st.udot_start, st.targets, st.muscle_start) == (6, (), "zero", "as_built", "slack")
+    assert st.planner_integration == "explicit"
     assert effective_setting(R.ReachScenario(force_distribution="paper")).iterations == 7
     for study, ex in (("center-out", ()), ("sinusoid", ()), ("random", ("GAS",))):
         st = effective_setting(R.ReachScenario(study=study, model="authors_fixed"))
         assert (st.iterations, st.exclude, st.udot_start, st.targets) == (15, ex, "u0", "authors_recorded")
-        assert st.state_estimate_tau_s == 0.01 and st.muscle_start == "slack"
+        assert st.state_estimate_tau_s == 0.01 and st.muscle_start == "slack" and st.planner_integration == "implicit"
     st = effective_setting(R.ReachScenario(study="random", model="improved"))
     assert (st.iterations, st.exclude, st.udot_start, st.muscle_start, st.state_estimate_tau_s) == (15, ("GAS",), "u0",
                                                                                                      "equilibrium", 0.0)
     # an explicit field overrides the named setting
     st = effective_setting(load_scenario(R.ReachScenario, None, ["study=random", "model=authors_fixed",
-                                                                 "force_distribution_iterations=20", "distribution_exclude=none"]))
-    assert st.iterations == 20 and st.exclude == ()
+                                                                 "force_distribution_iterations=20", "distribution_exclude=none",
+                                                                 "planner_integration=explicit"]))
+    assert st.iterations == 20 and st.exclude == () and st.planner_integration == "explicit"
     # the walking scenario has the options, defaults as built
     w = WalkScenario()
     assert w.force_distribution_iterations == 0 and w.reflex_udot_start == "zero"

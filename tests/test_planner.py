@@ -46,9 +46,9 @@ def _update(system, ctx):
     ctx.get_mutable_discrete_state().SetFrom(system.EvalUniquePeriodicDiscreteUpdate(ctx))
 
 
-def _run_planner_on_double_integrator(T=0.5, h=1e-3, target=1.0, x0=0.0):
+def _run_planner_on_double_integrator(T=0.5, h=1e-3, target=1.0, x0=0.0, integration="explicit"):
     """Close the planner around a perfect joint (q̈ = desired acceleration)."""
-    planner = MinimumJerkPlanner(period=h)
+    planner = MinimumJerkPlanner(period=h, integration=integration)
     ctx = planner.CreateDefaultContext()
     q = np.full(N_JOINTS, x0)
     qd = np.zeros(N_JOINTS)
@@ -140,3 +140,29 @@ def test_planner_output_has_no_direct_feedthrough():
     out = planner.GetOutputPort("desired_acceleration").get_index()
     for i in range(planner.num_input_ports()):
         assert not planner.HasDirectFeedthrough(i, out)
+
+
+def test_implicit_planner_commands_the_updated_integrator_without_the_one_period_latency():
+    """integration="implicit": the command held over [t_k, t_k+h] is the integrator after this
+    period's update (jerk planned from the state at t_k), i.e. the explicit planner's next output."""
+    imp, exp_ = MinimumJerkPlanner(integration="implicit"), MinimumJerkPlanner()
+    out = imp.GetOutputPort("desired_acceleration").get_index()
+    names = [imp.get_input_port(i).get_name() for i in range(imp.num_input_ports())]
+    fed = {n for i, n in enumerate(names) if imp.HasDirectFeedthrough(i, out)}
+    assert {"joint_state", "joint_acceleration", "target", "phase"} <= fed
+    rng = np.random.default_rng(3)
+    ctxs = [p.CreateDefaultContext() for p in (imp, exp_)]
+    tgt = np.concatenate([rng.normal(size=8), np.zeros(16)])
+    for k in range(5):
+        js, qdd = rng.normal(size=16) * 0.1, rng.normal(size=8)
+        for p, c in zip((imp, exp_), ctxs):
+            for name, v in (("joint_state", js), ("joint_acceleration", qdd), ("target", tgt), ("phase", [0.0, 0.5]),
+                            ("swing_mask", np.ones(8))):
+                p.GetInputPort(name).FixValue(c, v)
+        a_imp = imp.GetOutputPort("desired_acceleration").Eval(ctxs[0]).copy()
+        for p, c in zip((imp, exp_), ctxs):
+            _update(p, c)
+        np.testing.assert_array_equal(a_imp, exp_.GetOutputPort("desired_acceleration").Eval(ctxs[1]))
+    with pytest.raises(ValueError, match="explicit, implicit"):
+        MinimumJerkPlanner(integration="trapezoidal")
+

@@ -316,7 +316,7 @@ def _sensor_layer(body, period: float, *, state_estimate_tau: float, state_estim
 
 def _supraspinal_layer(period: float, *, force_distribution: str, distribution_iterations=None, distribution_exclude=(),
                        limit_aware: bool = False, torque_lead=0.0, schedule=None, fsm=None, balance=None,
-                       log: Sequence[str] = (), obstacle_override=None):
+                       planner_integration: str = "explicit", log: Sequence[str] = (), obstacle_override=None):
     """Supraspinal layer (MODEL_SPEC §6): the movement goals (a ``schedule`` for the fixed trunk,
     state machine + balance control for walking), the minimum-jerk planner and the internal model
     (inverse dynamics, force distribution, inverse muscle model).
@@ -328,7 +328,7 @@ def _supraspinal_layer(period: float, *, force_distribution: str, distribution_i
     ``left_stance``, ``trailing_stance``, ``fsm_state``.
     """
     b = DiagramBuilder()
-    planner = b.AddNamedSystem("planner", MinimumJerkPlanner(period=period))
+    planner = b.AddNamedSystem("planner", MinimumJerkPlanner(period=period, integration=planner_integration))
     b.ExportInput(planner.GetInputPort("joint_state"), "joint_state")
     b.ExportInput(planner.GetInputPort("joint_acceleration"), "joint_acceleration")
     if schedule is not None:
@@ -457,8 +457,8 @@ def _add_layers(builder, period, *, fixed_trunk: bool, trunk_height: float = 1.5
                 push: bool = False, muscle_substeps=None, force_distribution="as_built",
                 state_estimate_tau=STATE_ESTIMATE_TAU, state_estimate_x0=None, distribution_iterations=None,
                 distribution_exclude=(), limit_aware=False, torque_lead=0.0, schedule=None, fsm=None, balance=None,
-                params=None, external_torque: bool = False, log: Sequence[LogName] = (), obstacle_override=None,
-                obstacles=()):
+                params=None, external_torque: bool = False, planner_integration: str = "explicit",
+                log: Sequence[LogName] = (), obstacle_override=None, obstacles=()):
     """One sub-diagram per layer (:data:`LAYERS`) in ``builder``, wired through their named ports.
 
     Returns the layers (name -> sub-diagram), the :class:`walker.body.plant.Body`, the leaf
@@ -475,7 +475,7 @@ def _add_layers(builder, period, *, fixed_trunk: bool, trunk_height: float = 1.5
     sup_d, planner, inv_dyn, dist, inv_mus, lead = _supraspinal_layer(
         period, force_distribution=force_distribution, distribution_iterations=distribution_iterations,
         distribution_exclude=distribution_exclude, limit_aware=limit_aware, torque_lead=torque_lead, schedule=schedule,
-        fsm=fsm, balance=balance, log=log, obstacle_override=obstacle_override)
+        fsm=fsm, balance=balance, planner_integration=planner_integration, log=log, obstacle_override=obstacle_override)
     spi_d, reflex = _spinal_layer(period, walking=not fixed_trunk, params=params, log=log)
     L = {}
     for name, d in zip(LAYERS, (sen_d, sup_d, spi_d, mus_d, body_d)):
@@ -584,7 +584,7 @@ def build_fixed_trunk(schedule, *, period: float = 1e-3, trunk_height: float = 1
                       state_estimate_tau: float = STATE_ESTIMATE_TAU, distribution_iterations: int | None = None,
                       distribution_exclude=(), limit_aware: bool = False, torque_lead=0.0,
                       builder: DiagramBuilder | None = None, log: Sequence[LogName] = (),
-                      external_torque: bool = False) -> FixedTrunkDiagram:
+                      external_torque: bool = False, planner_integration: str = "explicit") -> FixedTrunkDiagram:
     """Fixed-trunk diagram driven by ``schedule``, a system with outputs ``target`` (24),
     ``phase`` (2) and ``swing_mask`` (8) (see :class:`walker.supraspinal.schedule.MovementSchedule`).
 
@@ -596,7 +596,9 @@ def build_fixed_trunk(schedule, *, period: float = 1e-3, trunk_height: float = 1
     ``limit_aware``: the internal model subtracts the soft-limit torques it predicts at its state
     estimate from the torques it asks of the muscles (not in the original). ``torque_lead`` [s]:
     a phase lead ``τ̃ + T·DER(τ̃)`` on the inverse-dynamics torques (0 = none, as built; a scalar
-    or one T per joint).
+    or one T per joint). ``planner_integration``: ``"explicit"`` (as built: the desired
+    acceleration is the planner's state, one period behind the measured state) or ``"implicit"``
+    (the integrator after this period's update, :class:`MinimumJerkPlanner`).
 
     ``builder``: add the layers into this caller's ``DiagramBuilder`` instead of building a diagram
     (``diagram`` is then None; the caller connects ``inputs`` and builds). ``log``: further outputs to
@@ -610,7 +612,7 @@ def build_fixed_trunk(schedule, *, period: float = 1e-3, trunk_height: float = 1
                                    force_distribution=force_distribution, state_estimate_tau=state_estimate_tau,
                                    distribution_iterations=distribution_iterations, distribution_exclude=distribution_exclude,
                                    limit_aware=limit_aware, torque_lead=torque_lead, schedule=schedule,
-                                   external_torque=external_torque, log=log)
+                                   external_torque=external_torque, planner_integration=planner_integration, log=log)
     loggers = _log(builder, {
         "joint_state": L["body"].GetOutputPort("joint_state"),
         "desired_acceleration": L["supraspinal"].GetOutputPort("desired_acceleration"),

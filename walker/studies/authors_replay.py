@@ -38,7 +38,7 @@ from ..spinal.stretch_reflex import REFLEX_FILTER_TAU, StretchReflex, _reflex_fi
 from ..supraspinal import minjerk
 from ..supraspinal.internal_model import InverseDynamics, distribute_forces, excluded_columns, inverse_muscle
 
-#: the shipped extract (first 2 s of out1_muscle, out_muscle_b, out_rnd_m40): see :func:`write_extract`
+#: the shipped extract (first 2 s of out1_muscle, out_muscle_b, out_rnd_m40, out_rnd_m30): see :func:`write_extract`
 EXTRACT = DATA_DIR / "authors_fixed_trunk_blocks.npz"
 #: signals kept in the extract
 SIGNALS = ("tout", "ConfigSwing", "Rlegq", "DesiredAccelerations", "MuscleTorque", "Jerk")
@@ -84,7 +84,8 @@ def load_run(name: str, path=None) -> RecordedRun:
                        s["MuscleTorque"], s["Jerk"], MOVEMENT_TIME.get(name, 0.5))
 
 
-def write_extract(reference_path, out_path=EXTRACT, runs=("out1_muscle", "out_muscle_b", "out_rnd_m40"), t_end=2.0) -> Path:
+def write_extract(reference_path, out_path=EXTRACT, runs=("out1_muscle", "out_muscle_b", "out_rnd_m40", "out_rnd_m30"),
+                  t_end=2.0) -> Path:
     """Write the shipped extract: the first ``t_end`` s of ``runs`` (all :data:`SIGNALS`)."""
     out = {}
     with np.load(reference_path) as d:

@@ -13,6 +13,9 @@ distribution_exclude          none             GAS left out in the random runs, 
                                                (sinusoid) and ``out_muscle_b`` (centre-out)
 reflex_udot_start             zero (spike)     u0: the u̇ filter starts settled (no start-up burst)
 targets                       as built         joint-space targets recovered from their recorded jerk
+planner_integration           explicit         implicit: the desired acceleration held over a period is
+                                               planned from the state measured at its start (their
+                                               model is continuous; as built it is one period behind)
 ============================  ===============  =====================================================
 
 ``as_built`` targets: centre-out = inverse kinematics of the ankle end points of
@@ -61,13 +64,14 @@ class FixedSetting:
     limit_aware: bool = False
     torque_lead_s: float = 0.0
     muscle_start: str = "slack"
+    planner_integration: str = "explicit"
 
     def as_dict(self) -> dict:
         return {"model": self.model, "force_distribution": self.force_distribution, "iterations": self.iterations,
                 "distribution_exclude": list(self.exclude), "reflex_udot_start": self.udot_start, "targets": self.targets,
                 "state_estimate_tau_s": self.state_estimate_tau_s,
                 "internal_model_limits": "predicted" if self.limit_aware else "ignored", "torque_lead_s": self.torque_lead_s,
-                "muscle_start": self.muscle_start}
+                "muscle_start": self.muscle_start, "planner_integration": self.planner_integration}
 
 
 #: what ``improved`` changes relative to ``authors_fixed``, applied by :func:`effective_setting`
@@ -123,7 +127,10 @@ def effective_setting(scn) -> FixedSetting:
     ms = IMPROVED["muscle_start"] if model == "improved" else "slack"
     if scn.muscle_start != "model":
         ms = scn.muscle_start
-    return FixedSetting(model, fd, it, tuple(ex), ud, tg, float(tau), limits == "predicted", float(lead), ms)
+    pi = "explicit" if model == "as_built" else "implicit"
+    if scn.planner_integration != "model":
+        pi = scn.planner_integration
+    return FixedSetting(model, fd, it, tuple(ex), ud, tg, float(tau), limits == "predicted", float(lead), ms, pi)
 
 
 @lru_cache(maxsize=1)

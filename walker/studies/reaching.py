@@ -142,6 +142,10 @@ class ReachScenario:
     torque_lead_s: float = field(-1.0, range=(-1.0, 0.1),
                                  doc="phase lead T on the inverse-dynamics torques, τ̃ + T·dτ̃/dt [s]; 0 = none (as built); "
                                      "-1 = the model's")
+    planner_integration: str = field("model", choices=("model", "explicit", "implicit"),
+                                     doc="desired acceleration held over a period: explicit = the planner's state, planned "
+                                         "from the state one period earlier (as built); implicit = the integrator after this "
+                                         "period's update, planned from the current state (the authors' continuous model)")
     torque_lead_joints: str = field("all", choices=("all", "hip"), doc="joints the torque lead applies to")
     targets: str = field("model", choices=("model",) + TARGET_SOURCES,
                          doc="as_built (IK of ankle points, end postures, sampled) or authors_recorded (joint-space "
@@ -315,6 +319,7 @@ def simulate(scn: ReachScenario, mv: Movements, progress=None, chunk: float = 0.
         scn.force_distribution != "nnls" else None, distribution_exclude=st.exclude, limit_aware=st.limit_aware,
         torque_lead=st.torque_lead_s * (np.ones(N_JOINTS) if scn.torque_lead_joints == "all" else
                                         np.array([1.0, 1.0, 0.0, 0.0] * 2)),
+        planner_integration=st.planner_integration,
     )
     sim = Simulator(fd.diagram)
     ctx = sim.get_mutable_context()

@@ -28,16 +28,30 @@ class MinimumJerkPlanner(LeafSystem):
     Output ``desired_acceleration`` (8, rad/s²) =
     ``clip(∫j, ±2000) · swing_mask · [t_e < T_tot]`` — zero for joints that are not
     planned (the stance leg) and once the phase has expired (as built for late swing).
-    It is a state output (no direct feedthrough).
+    As built it is a state output (no direct feedthrough): the command held over
+    ``[t_k, t_k + h]`` is ``a_k = a_{k-1} + h j_{k-1}``, whose jerk was planned from the state
+    measured one period earlier (forward Euler on ``∫j``) — one period of latency between the
+    measured state and the command. ``integration="implicit"`` outputs the integrator after this
+    period's update instead, ``a_k = a_{k-1} + h j_k`` with ``j_k`` planned from the state
+    measured at ``t_k`` (backward Euler, direct feedthrough of the inputs): the value held over
+    the period is then the continuous integral's mean over it to first order, as in the
+    authors' continuous-time (ode15s) fixed-trunk model (issue 11); the discrete state and its
+    update are the same in both.
 
     Inputs: ``joint_state`` (16: q, q̇), ``joint_acceleration`` (8: q̈),
     ``target`` (24: angles, velocities, accelerations), ``phase`` (2: id, duration
     T_tot [s]), ``swing_mask`` (8: 1 = joint is planned).
     """
 
-    def __init__(self, period: float = 1e-3):
+    #: ``integration`` choices: the as-built state output, or the updated integrator (feedthrough)
+    INTEGRATIONS = ("explicit", "implicit")
+
+    def __init__(self, period: float = 1e-3, integration: str = "explicit"):
         super().__init__()
+        if integration not in self.INTEGRATIONS:
+            raise ValueError(f"planner integration must be one of {', '.join(self.INTEGRATIONS)}, got {integration!r}")
         self.period = float(period)
+        self.integration = integration
         self.joint_state_port = self.DeclareVectorInputPort("joint_state", 2 * N_JOINTS)
         self.joint_acceleration_port = self.DeclareVectorInputPort("joint_acceleration", N_JOINTS)
         self.target_port = self.DeclareVectorInputPort("target", 3 * N_JOINTS)
@@ -48,14 +62,24 @@ class MinimumJerkPlanner(LeafSystem):
         self._plan_index = self.DeclareDiscreteState(init)
         self._out_index = self.DeclareDiscreteState(N_JOINTS)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._DoUpdate)
-        self.desired_acceleration_port = self.DeclareStateOutputPort("desired_acceleration", self._out_index)
+        if integration == "explicit":
+            self.desired_acceleration_port = self.DeclareStateOutputPort("desired_acceleration", self._out_index)
+        else:
+            self.desired_acceleration_port = self.DeclareVectorOutputPort("desired_acceleration", N_JOINTS,
+                                                                          self._CalcUpdatedAcceleration)
 
-    def _DoUpdate(self, context, discrete_state):
+    def _step(self, context):
         phase = self.phase_port.Eval(context)
-        s_next, acc = minjerk.planner_step(
+        return minjerk.planner_step(
             context.get_discrete_state(self._plan_index).get_value(), self.joint_state_port.Eval(context),
             self.joint_acceleration_port.Eval(context), self.target_port.Eval(context), phase[0], phase[1],
             self.period, FREEZE_BELOW, self.swing_mask_port.Eval(context), ACCEL_LIMIT,
         )
+
+    def _CalcUpdatedAcceleration(self, context, output):
+        output.SetFromVector(self._step(context)[1])
+
+    def _DoUpdate(self, context, discrete_state):
+        s_next, acc = self._step(context)
         discrete_state.get_mutable_vector(self._plan_index).SetFromVector(s_next)
         discrete_state.get_mutable_vector(self._out_index).SetFromVector(acc)
