@@ -132,3 +132,32 @@ def test_replay_rejects_unknown_runs_and_options(runs):
         rp.muscle_path(runs["out1_muscle"], udot_start="spike", t_end=0.01)
     with pytest.raises(ValueError, match="unknown muscle"):
         rp.muscle_path(runs["out1_muscle"], exclude=("GASTRO",), t_end=0.01)
+
+
+@pytest.fixture(scope="module")
+def m30_closed_loop():
+    """The first 20 movements of out_rnd_m30 (0.3 s each) in closed loop, authors' setting, with the
+    planner's command implicit (the setting) and explicit (as built), and their run's end postures."""
+    scn = R.ReachScenario(study="random", model="authors_fixed")
+    scn.random.movements_per_time = 20
+    mv = R.random_movements(scn, 0.3, 0)
+    ends = [round((i + 1) * 300) for i in range(20)]  # 1-ms samples at the movement ends
+    out = {}
+    for pi in ("implicit", "explicit"):
+        scn.planner_integration = pi
+        res = R.simulate(scn, mv)
+        assert res["status"] == "completed", res["reason"]
+        out[pi] = res["joint_state"][ends, :4] - mv.targets
+    t, q = R._uniform(R.authors_runs()["out_rnd_m30"])
+    out["theirs"] = q[ends] - mv.targets
+    return {k: np.sqrt(np.mean(v**2, axis=0)) for k, v in out.items()}
+
+
+def test_explicit_planner_latency_doubles_the_end_errors_of_fast_movements(m30_closed_loop):
+    """Closed loop against out_rnd_m30: with the as-built one-period planner latency the re-planning loop
+    rings in the last 60 ms of a 0.3-s movement. Measured RMS end errors (hip pitch, knee) over 20
+    movements: theirs 0.63 / 1.21 mrad, explicit 1.06 / 2.85, implicit 0.86 / 1.71."""
+    e = m30_closed_loop
+    assert e["explicit"][2] > 2.0 * e["theirs"][2], e
+    assert e["implicit"][2] < 1.6 * e["theirs"][2] and e["implicit"][2] < 0.75 * e["explicit"][2], e
+    assert e["implicit"][0] < 1.6 * e["theirs"][0] and e["implicit"][0] < 0.9 * e["explicit"][0], e
