@@ -121,3 +121,27 @@ def test_fused_controller_reproduces_the_block_diagram_with_the_obstacle_overrid
     hp, _, k, a = eq24_targets("over", 0.30)
     np.testing.assert_array_equal(tgt[early_left][:, [0, 2, 3]], np.tile([hp, k, a], (early_left.sum(), 1)))
     assert not np.any(np.isclose(tgt[~early_left][:, 0], hp))  # elsewhere the balance law's hip target
+
+
+def test_fused_controller_reproduces_the_block_diagram_with_the_heading_control_on(one_second):
+    """The direction control (walker.supraspinal.heading) in both controllers: 1 s toward a heading 30 deg to the
+    left with a zero band, so the offset is on from the start; same trajectories to 1e-9, and the hip-roll target
+    differs from the walk without it by the offset."""
+    from walker.supraspinal.heading import LEFT_TURN_LATERAL
+
+    extra = [("heading_offset_rad", 0.1), ("heading_band_deg", 0.0), ("heading_target_deg", 30.0)]
+    logs = {}
+    for controller in ("block_diagram", "fused"):
+        wd, sim = W.make_simulator(_scenario(controller, extra))
+        assert (wd.heading is not None) if controller == "block_diagram" else True
+        sim.AdvanceTo(1.0)
+        ctx = sim.get_context()
+        logs[controller] = {k: lg.FindLog(ctx).data().T.copy() for k, lg in wd.loggers.items()}
+    for name in logs["block_diagram"]:
+        np.testing.assert_allclose(logs["fused"][name], logs["block_diagram"][name], rtol=0, atol=1e-9, err_msg=name)
+    # at t = 0 (same state as the walk without it) the right swing leg's hip-roll target is moved by σ·0.1
+    off = one_second["fused"][2]["target"]
+    on = logs["fused"]["target"]
+    assert on[0, 5] - off[0, 5] == pytest.approx(LEFT_TURN_LATERAL * 0.1, abs=1e-12)
+    np.testing.assert_array_equal(np.delete(on[0], 5), np.delete(off[0], 5))
+    assert not np.array_equal(logs["fused"]["plant_state"], one_second["fused"][2]["plant_state"])

@@ -52,6 +52,7 @@ from .spinal.leg_selector import LegSelector
 from .spinal.stance_reflexes import add_stance_reflexes
 from .spinal.stretch_reflex import StretchReflex
 from .supraspinal.balance import BalanceControl
+from .supraspinal.heading import HeadingControl
 from .supraspinal.internal_model import (AUTHORS_FIXED_ITERATIONS, ForceDistribution, InverseDynamics, InverseMuscleModel,
                                          distribute_forces)
 from .supraspinal.obstacle import ObstacleTargetOverride
@@ -316,7 +317,8 @@ def _sensor_layer(body, period: float, *, state_estimate_tau: float, state_estim
 
 def _supraspinal_layer(period: float, *, force_distribution: str, distribution_iterations=None, distribution_exclude=(),
                        limit_aware: bool = False, torque_lead=0.0, schedule=None, fsm=None, balance=None,
-                       planner_integration: str = "explicit", log: Sequence[str] = (), obstacle_override=None):
+                       planner_integration: str = "explicit", log: Sequence[str] = (), obstacle_override=None,
+                       heading=None):
     """Supraspinal layer (MODEL_SPEC §6): the movement goals (a ``schedule`` for the fixed trunk,
     state machine + balance control for walking), the minimum-jerk planner and the internal model
     (inverse dynamics, force distribution, inverse muscle model).
@@ -344,6 +346,11 @@ def _supraspinal_layer(period: float, *, force_distribution: str, distribution_i
         b.Connect(fsm.GetOutputPort("left_stance"), balance.GetInputPort("left_stance"))
         b.Connect(fsm.GetOutputPort("early"), balance.GetInputPort("early"))
         target = balance.GetOutputPort("target")
+        if heading is not None:  # direction control (not in the original; paper Fig. 8): offset on the hip-roll target
+            b.AddNamedSystem("heading_control", heading)
+            b.Connect(target, heading.GetInputPort("target"))
+            b.Connect(fsm.GetOutputPort("left_stance"), heading.GetInputPort("left_stance"))
+            target = heading.GetOutputPort("target")
         if obstacle_override is not None:  # eq. (24) targets of scheduled steps (walker.supraspinal.obstacle)
             ov = b.AddNamedSystem("obstacle_override", ObstacleTargetOverride(obstacle_override))
             b.Connect(target, ov.GetInputPort("target"))
@@ -361,6 +368,8 @@ def _supraspinal_layer(period: float, *, force_distribution: str, distribution_i
         "inverse_dynamics", InverseDynamics(ctrl_plant, ctrl.q_joint_index, ctrl.v_joint_index, ctrl.trunk, body_mod.R_WM))
     b.ExportInput(inv_dyn.GetInputPort("joint_state"), "joint_state_estimate")
     b.ExportInput(inv_dyn.GetInputPort("base_state"), "base_state")
+    if heading is not None:  # the trunk heading: the world sensors' euler_y
+        b.ConnectInput("base_state", heading.GetInputPort("world_sensors"))
     b.Connect(planner.GetOutputPort("desired_acceleration"), inv_dyn.GetInputPort("desired_acceleration"))
     if force_distribution == "min_stimulation":  # capacity-weighted (walker.supraspinal.weighted_distribution)
         if distribution_exclude:
@@ -458,7 +467,7 @@ def _add_layers(builder, period, *, fixed_trunk: bool, trunk_height: float = 1.5
                 state_estimate_tau=STATE_ESTIMATE_TAU, state_estimate_x0=None, distribution_iterations=None,
                 distribution_exclude=(), limit_aware=False, torque_lead=0.0, schedule=None, fsm=None, balance=None,
                 params=None, external_torque: bool = False, planner_integration: str = "explicit",
-                log: Sequence[LogName] = (), obstacle_override=None, obstacles=()):
+                log: Sequence[LogName] = (), obstacle_override=None, obstacles=(), heading=None):
     """One sub-diagram per layer (:data:`LAYERS`) in ``builder``, wired through their named ports.
 
     Returns the layers (name -> sub-diagram), the :class:`walker.body.plant.Body`, the leaf
@@ -475,7 +484,8 @@ def _add_layers(builder, period, *, fixed_trunk: bool, trunk_height: float = 1.5
     sup_d, planner, inv_dyn, dist, inv_mus, lead = _supraspinal_layer(
         period, force_distribution=force_distribution, distribution_iterations=distribution_iterations,
         distribution_exclude=distribution_exclude, limit_aware=limit_aware, torque_lead=torque_lead, schedule=schedule,
-        fsm=fsm, balance=balance, planner_integration=planner_integration, log=log, obstacle_override=obstacle_override)
+        fsm=fsm, balance=balance, planner_integration=planner_integration, log=log, obstacle_override=obstacle_override,
+        heading=heading)
     spi_d, reflex = _spinal_layer(period, walking=not fixed_trunk, params=params, log=log)
     L = {}
     for name, d in zip(LAYERS, (sen_d, sup_d, spi_d, mus_d, body_d)):
@@ -662,6 +672,8 @@ class WalkerDiagram:
     inputs: dict[str, InputPort] = field(default_factory=dict)
     #: the :class:`walker.body.obstacles.ObstacleContactMonitor` (``build_walker(obstacles=...)``), else None
     obstacle_monitor: ObstacleContactMonitor | None = None
+    #: the direction control (``build_walker(heading_offset > 0)``) in the supraspinal layer, else None
+    heading: HeadingControl | None = None
 
     def initialize(self, context, *, reflex_filters: str = "as_built", forward_speed: float | None = None,
                    udot_start: str = "zero"):
@@ -728,7 +740,8 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
                  double_support: float = 0.0, push: bool = False, ground: str = "half_space",
                  distribution_iterations: int | None = None, builder: DiagramBuilder | None = None,
                  log: Sequence[LogName] = (), external_torque: bool = False, obstacle_override=None,
-                 obstacles=()) -> WalkerDiagram:
+                 obstacles=(), heading_offset: float = 0.0, heading_band: float = 0.0,
+                 heading_target: float = 0.0) -> WalkerDiagram:
     """The walking model (MODEL_SPEC §1.2): free body on the ground, spinal and supraspinal layers.
 
     Signal flow in addition to :func:`build_fixed_trunk`::
@@ -767,6 +780,10 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
     the planner in the supraspinal layer; None (default) = as built, no block. ``obstacles``: boxes
     welded to the world (:class:`walker.body.obstacles.ObstacleBox`), colliding with the feet and
     shanks (:func:`walker.body.plant.add_body`), and the body layer's ``obstacle_monitor``; none by default.
+    ``heading_offset`` [rad] > 0 adds the direction control
+    :class:`walker.supraspinal.heading.HeadingControl` between the balance control and the planner
+    (band half-width ``heading_band`` and desired heading ``heading_target`` [rad]; the world
+    sensors' heading -> hip-roll offset); 0 (default) = as built, no such block.
     """
     check_contact_solver(contact_solver)
     x0 = state_estimate_initial(state_estimate_start)
@@ -776,11 +793,12 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
         builder = DiagramBuilder()
     fsm = GaitStateMachine(period, STEP_DURATION if step_duration is None else step_duration, double_support)
     balance = BalanceControl(period, params=params)
+    heading = HeadingControl(heading_offset, heading_band, heading_target) if heading_offset > 0.0 else None
     L, body, core, pulse = _add_layers(builder, period, fixed_trunk=False, contact_solver=contact_solver, ground=ground,
                                        push=push, muscle_substeps=muscle_substeps, force_distribution=force_distribution,
                                        state_estimate_x0=x0, distribution_iterations=distribution_iterations, fsm=fsm,
                                        balance=balance, params=params, external_torque=external_torque, log=log,
-                                       obstacle_override=obstacle_override, obstacles=obstacles)
+                                       obstacle_override=obstacle_override, obstacles=obstacles, heading=heading)
     loggers = _log(builder, {
         "plant_state": L["body"].GetOutputPort("plant_state"),
         "contact": L["sensors"].GetOutputPort("contact"),
@@ -795,7 +813,7 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
     diagram, inputs = finish_diagram(builder, own, "walker", *_free_inputs(L["body"]))
     monitor = L["body"].GetSubsystemByName("obstacle_monitor") if obstacles else None
     return WalkerDiagram(diagram, body, body.plant, core, fsm, balance, loggers, period, pulse, L, body.scene_graph, inputs,
-                         monitor)
+                         monitor, heading)
 
 
 def write_diagrams(out_dir) -> list:

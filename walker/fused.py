@@ -43,6 +43,7 @@ block (block diagram)                  state                                    
 ``muscles``                            A, l_ce                                  44
 ``stance_reflexes_left/right``         delay ring buffers                       2 × (1 + 17·26)
 stateless                              joint_state, Vestibular, ContactSensor,
+                                       HeadingControl (option, off by default),
                                        InverseDynamics, ForceDistribution,
                                        InverseMuscleModel, LegSelector,
                                        MusculoskeletalGeometry, MuscleTorques,
@@ -92,6 +93,7 @@ from .spinal.stretch_reflex import S_SW_MAX, S_SW_MIN, StretchReflex, _reflex_fi
 from .supraspinal import minjerk
 from .supraspinal.balance import BalanceControl, _balance_step, swing_targets
 from .supraspinal.obstacle import OVERRIDE_SIZE, apply_override, check_override
+from .supraspinal.heading import HEADING_SLOT, LEFT_TURN_LATERAL, HeadingControl, apply_heading_offset, heading_offset
 from .supraspinal.internal_model import (FL_FV_FLOOR, FORCE_DISTRIBUTION_METHODS, InverseDynamics, _MC, _base_state_into,
                                          _inverse_muscle, _scatter_joints, distribute_forces, leg_inverse_dynamics)
 from .supraspinal.planner import ACCEL_LIMIT, FREEZE_BELOW
@@ -145,8 +147,8 @@ _M_F, _M_FL, _M_FV, _M_VCE, _M_LCE = (W_MSIG + k * _NM for k in range(5))
 # float constants ``fc`` (indices)
 (F_H, F_A_EST, F_B_EST, F_A_DER, F_B_DER, F_CINV_DER, F_A_SEN, F_B_SEN, F_A_BAL, F_A_REFL, F_REFL_TAU, F_KL, F_KV, F_HH,
  F_DUR_EARLY, F_DUR_LATE, F_EARLY_SWING, F_DOUBLE_SUPPORT, F_FLOOR, F_GROUND, F_RADIUS, F_LIM_K, F_LIM_W,
- F_FREEZE, F_ACC_LIMIT) = range(25)
-N_FC = 25
+ F_FREEZE, F_ACC_LIMIT, F_HEAD_OFFSET, F_HEAD_BAND, F_HEAD_DESIRED, F_HEAD_SIGN) = range(29)
+N_FC = 29
 # int constants ``ic``
 I_NQ, I_NV, I_ITER, I_SUBSTEPS, I_CIQ, I_CIVX, I_RIQ, I_RIV = range(8)
 N_IC = 8
@@ -269,8 +271,12 @@ def fused_signals_into(w, xp, c, cf, ci):
         w[W_MASK + 4 * sw + k] = 1.0
     trailing = c[C_FSM + 3]
     w[W_TRAIL] = trailing
-    # balance control target (feedthrough from the FSM flags)
-    w[W_TARGET:W_TARGET + 3 * _NJ] = swing_targets(c[C_BAL], c[C_BAL + 1], left, early, p)
+    # balance control target (feedthrough from the FSM flags), then the heading control's offset (off at 0)
+    tgt = swing_targets(c[C_BAL], c[C_BAL + 1], left, early, p)
+    if fc[F_HEAD_OFFSET] > 0.0:
+        tgt = apply_heading_offset(tgt, heading_offset(c[C_WORLD + HEADING_SLOT], fc[F_HEAD_DESIRED], fc[F_HEAD_OFFSET],
+                                                       fc[F_HEAD_BAND]), left, fc[F_HEAD_SIGN])
+    w[W_TARGET:W_TARGET + 3 * _NJ] = tgt
     # obstacle avoidance: eq. (24) targets in scheduled early swings (ObstacleTargetOverride; off = phase ids -1)
     apply_override(w[W_TARGET:W_TARGET + 3 * _NJ], c[C_FSM + 2], left, early, cf[O_OBST:O_OBST + OVERRIDE_SIZE])
     # planner output (state)
@@ -416,7 +422,8 @@ class FusedController(LeafSystem):
 
     def __init__(self, body, period: float, *, muscle_substeps: int | None, force_distribution: str, params,
                  state_estimate_x0, step_duration: float, double_support: float, distribution_iterations: int | None = None,
-                 obstacle_override=None):
+                 obstacle_override=None, heading_offset: float = 0.0, heading_band: float = 0.0,
+                 heading_target: float = 0.0):
         super().__init__()
         if force_distribution not in FORCE_DISTRIBUTION_METHODS or FORCE_DISTRIBUTION_METHODS[force_distribution] is None:
             allowed = [k for k, v in FORCE_DISTRIBUTION_METHODS.items() if v is not None]
@@ -454,6 +461,9 @@ class FusedController(LeafSystem):
         fc[F_FLOOR], fc[F_GROUND], fc[F_RADIUS] = FL_FV_FLOOR, contact._ground, contact.radius
         fc[F_LIM_K], fc[F_LIM_W] = lim.k, lim.w_max
         fc[F_FREEZE], fc[F_ACC_LIMIT] = FREEZE_BELOW, ACCEL_LIMIT
+        heading = HeadingControl(heading_offset, heading_band, heading_target)  # checks the values
+        fc[F_HEAD_OFFSET], fc[F_HEAD_BAND], fc[F_HEAD_DESIRED] = heading.offset, heading.band, heading.desired
+        fc[F_HEAD_SIGN] = LEFT_TURN_LATERAL
         r = inv_dyn._rnea
         ic = np.zeros(N_IC, np.int64)
         ic[I_NQ], ic[I_NV] = nq, nv
@@ -605,7 +615,8 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = body_mod.D
                        state_estimate_start: str = "as_built", step_duration: float | None = None,
                        double_support: float = 0.0, push: bool = False, ground: str = "half_space",
                        distribution_iterations: int | None = None, builder: DiagramBuilder | None = None,
-                       obstacle_override=None, obstacles=()) -> FusedWalkerDiagram:
+                       obstacle_override=None, obstacles=(), heading_offset: float = 0.0, heading_band: float = 0.0,
+                       heading_target: float = 0.0) -> FusedWalkerDiagram:
     """The walking model of :func:`walker.diagrams.build_walker` (same arguments, same trajectories)
     with the controller as one :class:`FusedController`.
 
@@ -636,7 +647,8 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = body_mod.D
         body, period, muscle_substeps=muscle_substeps, force_distribution=force_distribution, params=params,
         state_estimate_x0=x0, step_duration=STEP_DURATION if step_duration is None else step_duration,
         double_support=double_support, distribution_iterations=distribution_iterations,
-        obstacle_override=obstacle_override))
+        obstacle_override=obstacle_override, heading_offset=heading_offset, heading_band=heading_band,
+        heading_target=heading_target))
     builder.Connect(plant.get_state_output_port(), ctrl.plant_state_port)
     builder.Connect(plant.get_generalized_acceleration_output_port(), ctrl.generalized_acceleration_port)
     # C++ split: [logged signals, other block outputs, generalized force]; ONE logger for all the logged

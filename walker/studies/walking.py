@@ -92,6 +92,13 @@ class WalkScenario:
     human_reference: str = field(DEFAULT_REFERENCE, choices=REFERENCES,
                                  doc="human curves of the joint nRMSE and the gait-cycle figure: fukuchi2018 (24 young "
                                      "adults, mean ± SD, four joints) or myoassist (mean only, no hip adduction)")
+    heading_offset_rad: float = field(0.0, range=(0.0, 0.5),
+                                      doc="direction control (walker.supraspinal.heading, paper Fig. 8): hip-roll target "
+                                          "offset while the trunk heading is outside the band; 0 = off (as built)")
+    heading_band_deg: float = field(5.0, range=(0.0, 90.0),
+                                    doc="direction control: half-width of the band around heading_target_deg")
+    heading_target_deg: float = field(0.0, range=(-180.0, 180.0),
+                                      doc="direction control: desired trunk heading, positive = left of the start heading")
     params: ControllerParams = field(ControllerParams())
 
     def check(self):
@@ -164,7 +171,8 @@ def build_options(scn: WalkScenario) -> dict:
                 force_distribution=scn.force_distribution, params=params_vector(scn.params), log_period=scn.log_period_s,
                 state_estimate_start=scn.state_estimate_start, step_duration=scn.step_duration_s,
                 double_support=scn.double_support_s, ground=scn.ground,
-                distribution_iterations=scn.force_distribution_iterations or None)
+                distribution_iterations=scn.force_distribution_iterations or None, heading_offset=scn.heading_offset_rad,
+                heading_band=float(np.radians(scn.heading_band_deg)), heading_target=float(np.radians(scn.heading_target_deg)))
 
 
 def initial_options(scn: WalkScenario) -> dict:
