@@ -9,6 +9,8 @@
     walker push [--direction D ...] [--onsets N] [--params NAME] [--workers W] [--out DIR] [--set key=value ...]
     walker robustness [--params NAME] [--workers W] [--quick] [--resume] [--out DIR] [--set key=value ...]
     walker obstacle [--strategy over|around ...] [--params NAME] [--workers W] [--out DIR] [--set key=value ...]
+    walker speed [--lean DEG ...] [--duration S] [--params NAME] [--workers W] [--out DIR] [--set key=value ...]
+    walker turn [--target DEG ...] [--duration S] [--params NAME] [--workers W] [--out DIR] [--set key=value ...]
 
 Each command imports its study when it runs (the lazy imports below): a command loads and
 compiles only what it needs (the studies, their diagrams and compiled kernels are heavy).
@@ -135,6 +137,18 @@ def _obstacle(args) -> int:
     return run_cli(args)
 
 
+def _speed(args) -> int:
+    from .studies.speed import run_cli
+
+    return run_cli(args)
+
+
+def _turn(args) -> int:
+    from .studies.turn import run_cli
+
+    return run_cli(args)
+
+
 def _diagram(args) -> int:
     from .diagrams import write_diagrams  # lazy: see the module docstring
 
@@ -221,6 +235,39 @@ def main(argv=None) -> int:
                    help="override a scenario field, e.g. --set margin_m=0.03 --set step=16")
     o.add_argument("--out", help="output folder (default runs/obstacle)")
     o.set_defaults(func=_obstacle)
+    sp = sub.add_parser(
+        "speed", help="speed control by the trunk lean: steady speed and cadence vs theta_ref, linear fit (paper Fig. 7)",
+        description="Walks the model at trunk-lean references drawn uniformly from 6-8.5 deg (seeded) or given with --lean, "
+                    "and writes summary.json (speed, cadence, fit and R^2 beside the paper's and the original model's table), "
+                    "runs.csv and speed.png. Definitions: walker/studies/speed.py.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    sp.add_argument("--lean", action="append", type=float, metavar="DEG",
+                    help="trunk-lean reference [deg] (repeat; default: 13 drawn from [6, 8.5] with the scenario's seed)")
+    sp.add_argument("--duration", type=float, help="simulated seconds per run (default 40)")
+    sp.add_argument("--params", default="drake", help="controller parameter set or YAML file, as for walker walk")
+    sp.add_argument("--workers", type=int, default=2, help="worker processes (1 = in this process)")
+    sp.add_argument("--scenario", help="YAML scenario file (see scenario.yaml in any output folder)")
+    sp.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="override a scenario field, e.g. --set seed=3 --set settle_s=8 --set walk.contact_solver=sap")
+    sp.add_argument("--out", help="output folder (default runs/speed)")
+    sp.set_defaults(func=_speed)
+    tu = sub.add_parser(
+        "turn", help="direction control by a hip-roll offset outside a heading band: paths and headings (paper Fig. 8)",
+        description="Walks the model toward desired trunk headings (default 0, 15, 30, 45 deg; 100 s each) with the "
+                    "heading controller of walker/supraspinal/heading.py, and writes summary.json (time and distance "
+                    "to reach each heading, hold error, beside the paper's), headings.csv and turn.png. "
+                    "Definitions: walker/studies/turn.py.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    tu.add_argument("--target", action="append", type=float, metavar="DEG",
+                    help="desired heading [deg], positive = left (repeat; default 0 15 30 45)")
+    tu.add_argument("--duration", type=float, help="simulated seconds per run (default 100)")
+    tu.add_argument("--params", default="drake", help="controller parameter set or YAML file, as for walker walk")
+    tu.add_argument("--workers", type=int, default=2, help="worker processes (1 = in this process)")
+    tu.add_argument("--scenario", help="YAML scenario file (see scenario.yaml in any output folder)")
+    tu.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="override a scenario field, e.g. --set walk.heading_offset_rad=0.05 --set walk.heading_band_deg=3")
+    tu.add_argument("--out", help="output folder (default runs/turn)")
+    tu.set_defaults(func=_turn)
     args = ap.parse_args(argv)
     return args.func(args)
 

@@ -1,0 +1,106 @@
+"""Direction control: the heading block alone from its ports (closed form), the study's measures."""
+import numpy as np
+import pytest
+
+from walker.model.params import N_JOINTS_LEG
+from walker.model.scenario import ScenarioError, load_scenario
+from walker.sensors.layout import N_WORLD
+from walker.supraspinal.heading import HEADING_SLOT, LEFT_TURN_LATERAL, HeadingControl, heading_offset, wrap_angle
+from walker.studies import turn as T
+
+HIP_ROLL_LEFT, HIP_ROLL_RIGHT = 1, N_JOINTS_LEG + 1
+
+
+def _drive(block, psi_deg, left_stance, target):
+    ctx = block.CreateDefaultContext()
+    ws = np.zeros(N_WORLD)
+    ws[HEADING_SLOT] = np.radians(psi_deg)
+    ws[HEADING_SLOT - 1] = 0.3  # the other Euler angles do not matter
+    ws[HEADING_SLOT + 1] = -0.2
+    block.GetInputPort("target").FixValue(ctx, target)
+    block.GetInputPort("world_sensors").FixValue(ctx, ws)
+    block.GetInputPort("left_stance").FixValue(ctx, [1.0 if left_stance else 0.0])
+    return block.GetOutputPort("target").Eval(ctx), block.GetOutputPort("offset").Eval(ctx)[0]
+
+
+@pytest.mark.parametrize("psi_deg", [-10.0, 0.0, 19.0, 24.9, 25.1, 30.0, 34.9, 35.1, 50.0, 200.0])
+@pytest.mark.parametrize("left_stance", [True, False])
+def test_heading_block_switches_the_offset_outside_the_band_with_the_sign_of_each_side(psi_deg, left_stance):
+    """δ = Δ sgn(e) for |e| > b, else 0 (e = ψ_d − ψ wrapped); the right swing leg's hip roll gets +σδ,
+    the left swing leg's −σδ, nothing else changes."""
+    offset, band, desired = 0.08, 5.0, 30.0
+    block = HeadingControl(offset, np.radians(band), np.radians(desired))
+    target = np.linspace(-1.0, 2.0, 24)
+    out, delta = _drive(block, psi_deg, left_stance, target)
+    e = (desired - psi_deg + 180.0) % 360.0 - 180.0
+    expected_delta = 0.0 if abs(e) <= band else offset * np.sign(e)
+    assert delta == pytest.approx(expected_delta, abs=1e-15)
+    want = target.copy()
+    if left_stance:  # the right leg swings
+        want[HIP_ROLL_RIGHT] += LEFT_TURN_LATERAL * expected_delta
+    else:
+        want[HIP_ROLL_LEFT] -= LEFT_TURN_LATERAL * expected_delta
+    np.testing.assert_allclose(out, want, rtol=0, atol=1e-15)
+    changed = np.flatnonzero(out != target)
+    assert set(changed) <= ({HIP_ROLL_RIGHT} if left_stance else {HIP_ROLL_LEFT})
+    assert (len(changed) == 1) == (expected_delta != 0.0)
+
+
+def test_a_left_turn_moves_both_swing_feet_to_the_same_side():
+    """σ acts on the lateral (pre-leg-sign) target: in joint angles (abduction-positive) the two legs get
+    opposite signs, so the placement shifts the same way for both feet."""
+    block = HeadingControl(0.1, 0.0, np.radians(45.0))
+    target = np.zeros(24)
+    right_swing, _ = _drive(block, 0.0, True, target)
+    left_swing, _ = _drive(block, 0.0, False, target)
+    assert right_swing[HIP_ROLL_RIGHT] == pytest.approx(LEFT_TURN_LATERAL * 0.1)
+    assert left_swing[HIP_ROLL_LEFT] == pytest.approx(-LEFT_TURN_LATERAL * 0.1)
+    # heading above the target: a right turn, the opposite offsets
+    right_swing, _ = _drive(block, 60.0, True, target)
+    assert right_swing[HIP_ROLL_RIGHT] == pytest.approx(-LEFT_TURN_LATERAL * 0.1)
+
+
+def test_wrap_and_switching_law_in_closed_form():
+    assert wrap_angle(np.radians(340.0)) == pytest.approx(np.radians(-20.0))
+    assert wrap_angle(np.radians(-190.0)) == pytest.approx(np.radians(170.0))
+    # across ±180 deg the short way round decides: from −170 to +170 deg is a right turn
+    assert heading_offset(np.radians(-170.0), np.radians(170.0), 0.1, np.radians(5.0)) == -0.1
+    assert heading_offset(0.0, np.radians(4.0), 0.1, np.radians(5.0)) == 0.0
+    assert heading_offset(0.0, np.radians(6.0), 0.1, np.radians(5.0)) == 0.1
+    assert heading_offset(0.0, np.radians(-6.0), 0.1, np.radians(5.0)) == -0.1
+    with pytest.raises(ValueError, match="offset"):
+        HeadingControl(-0.1, 0.1)
+
+
+def test_heading_measures_on_a_synthetic_turn():
+    """A walker that turns at 2 deg/s from 0 to 30 deg and then holds 30 deg with a ±4 deg yaw swing per stride."""
+    t = np.arange(0.0, 40.0, 0.01)
+    base = np.minimum(2.0 * t, 30.0)
+    psi = np.radians(base + 4.0 * np.sin(2 * np.pi * t / 1.0))  # 1-s strides
+    v = 1.2
+    ang = np.radians(base)
+    xy = np.column_stack([np.cumsum(v * 0.01 * np.cos(ang)), np.cumsum(v * 0.01 * np.sin(ang))])
+    xy -= xy[0]
+    strides = np.arange(0.0, 40.0, 1.0)
+    m = T.heading_measures(t, psi, xy, strides, 30.0, tol_deg=2.5)
+    assert m["reached"]
+    # the stride mean ending at b averages base over the samples of [b − 1, b) (the sine averages out): 26.99 deg
+    # at b = 14 (3.01 off), 28.99 deg at b = 15: reached at 15 s
+    assert m["time_to_reach_s"] == pytest.approx(15.0)
+    assert m["distance_to_reach_m"] == pytest.approx(1.2 * 15.0, rel=0.01)
+    # after reaching: the sampled heading swings |4 sin|, mean 2/pi * 4 = 2.55 deg (plus the last ramp stride)
+    assert m["hold_error_deg"] == pytest.approx(8 / np.pi, abs=0.15)
+    assert m["hold_error_stride_deg"] < 0.2 and m["max_stride_error_after_deg"] == pytest.approx(30 - 28.99, abs=0.02)
+    miss = T.heading_measures(t, psi, xy, strides, 60.0, tol_deg=3.0)
+    assert not miss["reached"] and miss["time_to_reach_s"] is None and miss["hold_error_deg"] is None
+
+
+def test_turn_scenario_requires_the_controller_on_and_bounded_targets():
+    s = T.TurnScenario()
+    assert s.targets_deg == [0.0, 15.0, 30.0, 45.0] and s.duration_s == 100.0 and s.walk.heading_offset_rad > 0
+    w = T.walk_scenario(s, -15.0)
+    assert w.heading_target_deg == -15.0 and w.duration_s == 100.0
+    with pytest.raises(ScenarioError, match="heading_offset_rad"):
+        load_scenario(T.TurnScenario, None, ["walk.heading_offset_rad=0"])
+    with pytest.raises(ScenarioError, match="targets_deg"):
+        load_scenario(T.TurnScenario, None, ["targets_deg=[120.0]"])
