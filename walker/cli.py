@@ -138,13 +138,13 @@ def _obstacle(args) -> int:
 
 
 def _speed(args) -> int:
-    from .studies.speed import run_cli
+    from .studies.speed import run_cli  # lazy: see the module docstring
 
     return run_cli(args)
 
 
 def _turn(args) -> int:
-    from .studies.turn import run_cli
+    from .studies.turn import run_cli  # lazy: see the module docstring
 
     return run_cli(args)
 

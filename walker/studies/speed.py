@@ -236,7 +236,7 @@ def write_runs_csv(path: Path, runs: list) -> None:
 def plot_speed(path, summary: dict, runs: list | None = None):
     """Paper Fig. 7 style: speed and cadence against the trunk lean (ours: dots, fallen runs crosses;
     the fit line; the original model's table), and the per-stride speed of every run over time."""
-    from .plots import _save, plt
+    from .plots import _save, plt  # lazy: matplotlib (heavy) only where a figure is drawn, not in the workers
 
     n_ax = 3 if runs else 2
     fig, ax = plt.subplots(1, n_ax, figsize=(4.2 * n_ax, 3.6))

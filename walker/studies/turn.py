@@ -37,8 +37,10 @@ from pathlib import Path
 import numpy as np
 
 from ..model.scenario import ScenarioError, dump_scenario, field, load_scenario
-from ..supraspinal.heading import LEFT_TURN_LATERAL
-from .gait_analysis import heel_strike_indices
+from ..sensors.layout import N_BODY_RAW
+from ..sensors.vestibular import Vestibular
+from ..supraspinal.heading import HEADING_SLOT, LEFT_TURN_LATERAL
+from .gait_analysis import heel_strike_indices, kinematics_body
 from .reporting import jsonable
 from .walking import WalkScenario, load_params_file, simulate_walk
 
@@ -82,11 +84,6 @@ def trunk_yaw(plant_state) -> np.ndarray:
     """Trunk heading ψ [rad] (positive = left) of logged plant states (rows): the unfiltered sensed
     ``euler_y`` of :class:`walker.sensors.vestibular.Vestibular` (MODEL_SPEC §2.10), the yaw of the
     trunk's lateral axis."""
-    from ..sensors.layout import N_BODY_RAW
-    from ..sensors.vestibular import Vestibular
-    from ..supraspinal.heading import HEADING_SLOT
-    from .gait_analysis import kinematics_body
-
     vest = Vestibular(kinematics_body())
     return np.array([vest.sensors(x)[N_BODY_RAW + HEADING_SLOT] for x in np.asarray(plant_state, float)])
 
@@ -248,7 +245,7 @@ def write_paths_csv(path: Path, runs: list, every_s: float = 0.25) -> None:
 def plot_turn(path, runs: list, summary: dict):
     """Paper Fig. 8 style: (A) trunk paths on the ground (forward, left) with the target directions,
     (B) trunk heading over time (thin: sampled, thick: stride means) with the targets."""
-    from .plots import _save, plt
+    from .plots import _save, plt  # lazy: matplotlib (heavy) only where a figure is drawn, not in the workers
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
     colors = plt.get_cmap("tab10")
