@@ -27,9 +27,68 @@ The names are loaded on first use (``import walker`` does not import Drake).
 """
 from __future__ import annotations
 
+import hashlib
 import importlib
+import os
+import shutil
+import sys
+from pathlib import Path
 
 __version__ = "0.1.0"
+
+#: folders and files of the package that hold no compiled kernel and that no kernel imports from
+#: (the layers below ``studies`` never import upward: tests/test_layout.py)
+_NO_KERNELS = ("studies", "tuning", "cli.py", "__init__.py")
+
+
+def kernel_sources_digest(root: Path | None = None) -> str:
+    """SHA-1 (16 hex digits) of every package source a compiled kernel can depend on."""
+    root = Path(__file__).resolve().parent if root is None else root
+    h = hashlib.sha1()
+    for f in sorted(root.rglob("*.py")):
+        rel = f.relative_to(root)
+        if rel.parts[0] in _NO_KERNELS or "__pycache__" in rel.parts:
+            continue
+        h.update(str(rel).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _kernel_cache() -> None:
+    """Key numba's on-disk cache by the kernel sources, not by each function's own file.
+
+    numba's default cache (``cache=True``, ``__pycache__`` beside each source) is invalidated only
+    when the *function's own file* changes: a kernel that inlines a constant or a ``@njit`` helper
+    from another module keeps its stale machine code after that module is edited (this happened:
+    a heading-control sign and an obstacle table were silently old). Here the cache lives in
+    ``walker/__pycache__/numba/<digest of the kernel sources>`` (or ``~/.cache/walker/numba/…`` if the
+    package folder is not writable), so any edit of a kernel source starts a fresh cache; older
+    digests are removed. A ``NUMBA_CACHE_DIR`` set by the user is respected (then that caveat is theirs).
+    """
+    if os.environ.get("NUMBA_CACHE_DIR", "") not in ("", os.environ.get("WALKER_NUMBA_CACHE_DIR")):
+        return  # the user's own choice
+    pkg = Path(__file__).resolve().parent
+    base = pkg / "__pycache__" / "numba"
+    try:
+        base.mkdir(parents=True, exist_ok=True)
+        ok = os.access(base, os.W_OK)
+    except OSError:
+        ok = False
+    if not ok:
+        base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "walker" / "numba"
+        base.mkdir(parents=True, exist_ok=True)
+    digest = kernel_sources_digest(pkg)
+    for old in base.iterdir():  # caches of edited sources are never valid again
+        if old.name != digest and old.is_dir():
+            shutil.rmtree(old, ignore_errors=True)
+    path = str(base / digest)
+    os.environ["NUMBA_CACHE_DIR"] = os.environ["WALKER_NUMBA_CACHE_DIR"] = path  # workers inherit it
+    numba = sys.modules.get("numba")
+    if numba is not None:  # numba imported before walker: its config has read the environment already
+        numba.config.CACHE_DIR = path
+
+
+_kernel_cache()
 
 #: public name -> (module, attribute)
 _EXPORTS = {
