@@ -7,10 +7,6 @@ walk:
   force_distribution: as_built
   force_distribution_iterations: 0
   reflex_udot_start: zero
-  lateral_strategy_gain: 0.0
-  lateral_strategy_outward_m: 0.01
-  lateral_strategy_inward_m: -0.2
-  lateral_strategy_height_m: 1.0
   muscle_substeps: 0
   state_estimate_start: as_built
   reflex_filters: as_built
