@@ -61,9 +61,9 @@ from ..fused import C_FSM
 from ..model.params import LEGS
 from ..model.scenario import ScenarioError, dump_scenario, field, load_scenario
 from ..supraspinal.obstacle import SIDES, eq24_targets, override_vector
-from .push import recovery_band, step_measures, step_records, steps_to_recover
+from .push import cli_scenario, recovery_band, step_measures, step_records, steps_to_recover
 from .reporting import advance_monitored, jsonable
-from .walking import WalkScenario, load_params_file, make_simulator
+from .walking import WalkScenario, make_simulator
 
 #: the paper's results [m]: all of 15, 20, 25 cm stepped over, 5 and 10 cm around (both sides)
 PAPER = {"over_m": 0.25, "around_m": 0.10, "heights_tested_m": [0.15, 0.20, 0.25], "widths_tested_m": [0.05, 0.10],
@@ -644,17 +644,9 @@ def replot(out_dir) -> Path:
 
 
 def run_cli(args) -> int:
-    try:
-        overrides = [("walk." + k, float(v)) for k, v in load_params_file(args.params).items()]
-        if getattr(args, "strategy", None):
-            overrides.append(("strategies", list(dict.fromkeys(args.strategy))))
-        overrides += list(args.set or [])
-        scn = load_scenario(ObstacleScenario, args.scenario, overrides)
-    except (ScenarioError, ValueError, OSError) as e:
-        print(f"walker obstacle: invalid scenario: {e}", file=sys.stderr)
-        return 2
-    if not 1 <= args.workers <= 8:
-        print(f"walker obstacle: --workers = {args.workers} is out of range: allowed [1, 8]", file=sys.stderr)
+    extra = [("strategies", list(dict.fromkeys(args.strategy)))] if getattr(args, "strategy", None) else []
+    scn = cli_scenario(args, "obstacle", ObstacleScenario, extra)
+    if scn is None:
         return 2
     out = Path(args.out or "runs/obstacle")
     s = run_obstacle(scn, out, workers=args.workers)

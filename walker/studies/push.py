@@ -631,9 +631,11 @@ def plot_push(path, protocol: dict, paper_N: float, pulse_s: float = 0.2):
 
 
 # ------------------------------------------------------------------------ command line
-def scenario_from_args(args, schema=None, prefix: str = "walk."):
-    """Scenario of ``schema`` (default :class:`PushScenario`) from ``--params``, ``--scenario`` and ``--set``."""
+def scenario_from_args(args, schema=None, prefix: str = "walk.", extra=()):
+    """Scenario of ``schema`` (default :class:`PushScenario`) from ``--params``, ``--scenario``, a command's own
+    options as ``extra`` overrides (``(key, value)`` pairs) and ``--set`` (last, so it wins)."""
     overrides = [(prefix + k, float(v)) for k, v in load_params_file(args.params).items()]
+    overrides += list(extra)
     if getattr(args, "direction", None):
         overrides.append(("directions", list(dict.fromkeys(args.direction))))
     if getattr(args, "onsets", None) is not None:
@@ -646,11 +648,11 @@ def scenario_from_args(args, schema=None, prefix: str = "walk."):
 MAX_WORKERS = 8
 
 
-def cli_scenario(args, command: str, schema=None):
+def cli_scenario(args, command: str, schema=None, extra=()):
     """The scenario (:func:`scenario_from_args`) of ``walker COMMAND``, with ``--workers`` checked;
     None after a clear error on stderr (the caller exits with 2)."""
     try:
-        scn = scenario_from_args(args, schema)
+        scn = scenario_from_args(args, schema, extra=extra)
     except (ScenarioError, ValueError, OSError) as e:
         print(f"walker {command}: invalid scenario: {e}", file=sys.stderr)
         return None

@@ -45,7 +45,8 @@ from ..model.params import raw
 from ..model.scenario import ScenarioError, dump_scenario, field, load_scenario
 from .gait_analysis import heel_strike_indices
 from .reporting import jsonable
-from .walking import WalkScenario, load_params_file, simulate_walk
+from .push import cli_scenario
+from .walking import WalkScenario, simulate_walk
 
 PAPER = {"speed_range_m_s": [0.98, 1.58], "r2": 0.9157, "n_leans": 13, "lean_range_deg": [6.0, 8.5], "duration_s": 40.0,
          "note": "paper Fig. 7: speed roughly linear in the trunk lean (R^2 = 0.9157), cadence falls as speed rises"}
@@ -298,24 +299,14 @@ def run_speed(scn: SpeedScenario, out_dir, *, workers: int = 1, log=sys.stderr) 
 
 
 # ------------------------------------------------------------------------ command line
-def scenario_from_args(args) -> SpeedScenario:
-    overrides = [("walk." + k, float(v)) for k, v in load_params_file(args.params).items()]
-    if getattr(args, "lean", None):
-        overrides.append(("leans_deg", [float(v) for v in args.lean]))
-    if getattr(args, "duration", None) is not None:
-        overrides.append(("duration_s", float(args.duration)))
-    overrides += list(args.set or [])
-    return load_scenario(SpeedScenario, args.scenario, overrides)
-
-
 def run_cli(args) -> int:
-    try:
-        scn = scenario_from_args(args)
-    except (ScenarioError, ValueError, OSError) as e:
-        print(f"walker speed: invalid scenario: {e}", file=sys.stderr)
-        return 2
-    if not 1 <= args.workers <= 8:
-        print(f"walker speed: --workers = {args.workers} is out of range: allowed [1, 8]", file=sys.stderr)
+    extra = []
+    if getattr(args, "lean", None):
+        extra.append(("leans_deg", [float(v) for v in args.lean]))
+    if getattr(args, "duration", None) is not None:
+        extra.append(("duration_s", float(args.duration)))
+    scn = cli_scenario(args, "speed", SpeedScenario, extra)
+    if scn is None:
         return 2
     out = Path(args.out or "runs/speed")
     s = run_speed(scn, out, workers=args.workers)

@@ -42,7 +42,8 @@ from ..sensors.vestibular import Vestibular
 from ..supraspinal.heading import HEADING_SLOT, LEFT_TURN_LATERAL
 from .gait_analysis import heel_strike_indices, kinematics_body
 from .reporting import jsonable
-from .walking import WalkScenario, load_params_file, simulate_walk
+from .push import cli_scenario
+from .walking import WalkScenario, simulate_walk
 
 PAPER = {"targets_deg": [0.0, 15.0, 30.0, 45.0], "duration_s": 100.0, "distance_to_reach_m": 20.0,
          "note": "paper Fig. 8: every target approximately reached after about 20 m of walking; the 15 and 30 deg walks "
@@ -304,24 +305,14 @@ def run_turn(scn: TurnScenario, out_dir, *, workers: int = 1, log=sys.stderr) ->
 
 
 # ------------------------------------------------------------------------ command line
-def scenario_from_args(args) -> TurnScenario:
-    overrides = [("walk." + k, float(v)) for k, v in load_params_file(args.params).items()]
-    if getattr(args, "target", None):
-        overrides.append(("targets_deg", [float(v) for v in args.target]))
-    if getattr(args, "duration", None) is not None:
-        overrides.append(("duration_s", float(args.duration)))
-    overrides += list(args.set or [])
-    return load_scenario(TurnScenario, args.scenario, overrides)
-
-
 def run_cli(args) -> int:
-    try:
-        scn = scenario_from_args(args)
-    except (ScenarioError, ValueError, OSError) as e:
-        print(f"walker turn: invalid scenario: {e}", file=sys.stderr)
-        return 2
-    if not 1 <= args.workers <= 8:
-        print(f"walker turn: --workers = {args.workers} is out of range: allowed [1, 8]", file=sys.stderr)
+    extra = []
+    if getattr(args, "target", None):
+        extra.append(("targets_deg", [float(v) for v in args.target]))
+    if getattr(args, "duration", None) is not None:
+        extra.append(("duration_s", float(args.duration)))
+    scn = cli_scenario(args, "turn", TurnScenario, extra)
+    if scn is None:
         return 2
     out = Path(args.out or "runs/turn")
     s = run_turn(scn, out, workers=args.workers)
