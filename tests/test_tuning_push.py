@@ -23,13 +23,14 @@ def _steady(n=6):
     return WalkResult(fell=False, distance_m=1.3 * (n - 1), markers_at_left_heel_strikes=m, duration_s=8.0)
 
 
-def test_constants_repeated_without_drake_match_their_sources():
+def test_the_tuner_body_and_push_study_share_one_definition_of_the_push_names():
+    """walker.model.names defines them once (the tuner used to carry its own copies)."""
     from walker.body.perturbation import DIRECTION_ANGLE_DEG, DIRECTIONS
     from walker.body.plant import CONTACT_SOLVERS
     from walker.studies.push import PAPER_N
 
-    assert O.PAPER_PUSH_N == PAPER_N and O.DIRECTION_ANGLE_DEG == DIRECTION_ANGLE_DEG
-    assert O.PUSH_DIRECTIONS == DIRECTIONS and O.CONTACT_SOLVERS == CONTACT_SOLVERS
+    assert O.PAPER_PUSH_N is PAPER_N and O.DIRECTION_ANGLE_DEG is DIRECTION_ANGLE_DEG
+    assert O.PUSH_DIRECTIONS is DIRECTIONS and O.CONTACT_SOLVERS is CONTACT_SOLVERS
 
 
 def test_push_direction_angle_gives_the_named_directions():

@@ -30,8 +30,10 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import BasicVector, LeafSystem, NumericParameterIndex
 
+from ..model.names import DIRECTION_ANGLE_DEG, PUSH_DIRECTIONS  # noqa: F401  (DIRECTION_ANGLE_DEG re-exported)
+
 #: the paper's four push directions
-DIRECTIONS = ("forward", "backward", "medial", "lateral")
+DIRECTIONS = PUSH_DIRECTIONS
 
 #: parameter layout of :class:`PushPulse`
 _T_ON, _DUR, _F = 0, 1, slice(2, 5)
@@ -58,9 +60,6 @@ def push_direction(direction: str, heading_xy, stance_leg: str) -> np.ndarray:
         raise ValueError(f"direction must be one of {', '.join(DIRECTIONS)}, got {direction!r}")
     return table[direction]
 
-
-#: the angle [deg] of each named direction in :func:`push_direction_angle`'s convention
-DIRECTION_ANGLE_DEG = {"forward": 0.0, "lateral": 90.0, "backward": 180.0, "medial": 270.0}
 
 
 def push_direction_angle(angle_deg: float, heading_xy, stance_leg: str) -> np.ndarray:

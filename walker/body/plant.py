@@ -58,14 +58,11 @@ from ..model.params import (
     joint_limits,
     raw,
 )
+from ..model.names import CONTACT_SOLVERS  # noqa: F401  (re-exported: walker.body.plant.CONTACT_SOLVERS)
 from ..model.scenario import ScenarioError
 from .obstacles import filter_limb_boxes, register_obstacles
 from .sdf_gen import CONTACT_POINTS, contact_properties, trunk_spatial_inertia, walker_sdf
 
-#: The discrete contact solvers walker knows (Drake's ``discrete_contact_approximation`` names).
-#: TAMSI is deprecated in Drake 1.51 and removed in later releases: :func:`available_contact_solvers`
-#: says which ones the installed Drake has.
-CONTACT_SOLVERS = ("tamsi", "sap", "similar", "lagged")
 #: The default contact solver: SAP, the one whose contact law is the spec's linear spring-damper
 #: (b = k tau, MODEL_SPEC §2.7; see :mod:`walker.sdf_gen`), present in every Drake walker supports.
 #: Chosen on walks of the default parameter set on Drake 1.51.1 and 1.58.0 (README, "Contact solver"):

@@ -54,6 +54,7 @@ import numpy as np
 from ..body.kinematics import FOOT_ROWS, chain_kinematics
 from ..body.perturbation import DIRECTIONS, push_direction, push_direction_angle
 from ..body.plant import FOOT_COM, failure_reason, world_to_model
+from ..model.names import PAPER_PUSH_N
 from ..model.params import LEGS
 from ..model.scenario import ScenarioError, dump_scenario, field, load_scenario
 from ..sensors.contact import ContactSensor
@@ -62,7 +63,7 @@ from .reporting import advance_monitored, is_divergence, jsonable
 from .walking import WalkScenario, load_params_file, make_simulator, walk_simulator
 
 #: the paper's thresholds [N] (largest force survived, 0.2-s pulses at the trunk)
-PAPER_N = {"lateral": 340.0, "medial": 305.0, "forward": 165.0, "backward": 130.0}
+PAPER_N = PAPER_PUSH_N
 
 
 @dataclass

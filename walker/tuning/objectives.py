@@ -38,20 +38,13 @@ from dataclasses import field as dc_field
 import numpy as np
 
 from ..body.kinematics import ankle_positions
+from ..model.names import CONTACT_SOLVERS, DIRECTION_ANGLE_DEG, PAPER_PUSH_N, PUSH_DIRECTIONS
 from ..model.params import PARAM_GROUPS
 from ..model.scenario import ScenarioError, field
 from ..studies import analysis
 from ..studies.gait_analysis import mean_stride
 from ..studies.human_reference import DEFAULT_REFERENCE, REFERENCES, human_reference
 
-#: contact solvers a walking candidate can be evaluated with (walker.body.plant.CONTACT_SOLVERS; not
-#: imported from there: this module must import without Drake)
-CONTACT_SOLVERS = ("tamsi", "sap", "similar", "lagged")
-#: the paper's push thresholds [N] (walker.studies.push.PAPER_N) and the named directions' angles
-#: (walker.body.perturbation.DIRECTION_ANGLE_DEG), repeated here for the same reason
-PAPER_PUSH_N = {"lateral": 340.0, "medial": 305.0, "forward": 165.0, "backward": 130.0}
-PUSH_DIRECTIONS = ("forward", "backward", "medial", "lateral")
-DIRECTION_ANGLE_DEG = {"forward": 0.0, "lateral": 90.0, "backward": 180.0, "medial": 270.0}
 #: paper eq. 22 normalisation constant c₀
 C0 = 1e3
 #: the cost of any failed evaluation: a fall after 0 m
