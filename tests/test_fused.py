@@ -145,3 +145,36 @@ def test_fused_controller_reproduces_the_block_diagram_with_the_heading_control_
     assert on[0, 5] - off[0, 5] == pytest.approx(LEFT_TURN_LATERAL * 0.1, abs=1e-12)
     np.testing.assert_array_equal(np.delete(on[0], 5), np.delete(off[0], 5))
     assert not np.array_equal(logs["fused"]["plant_state"], one_second["fused"][2]["plant_state"])
+
+
+def test_fused_controller_reproduces_the_block_diagram_with_the_late_swing_horizon_and_step_timing_on():
+    """The two swing-timing extensions of issue 10 in both controllers, 1 s with a short step duration (0.4 s:
+    early swing 0.24 s, a 0.16-s late-swing plan): the late swing that does not freeze (a 0.05-s horizon,
+    walker.supraspinal.minjerk.receding_update) and the XcoM step timing (T_min 0.15 s, a band [0, 0.08] m
+    narrower than the unperturbed ξ, walker.supraspinal.step_timing). Same trajectories to 1e-9; an early
+    swing ends before 0.24 s, and after a late-swing plan's end the swing leg is commanded (as built: 0)."""
+    extra = [("step_duration_s", 0.4), ("late_swing_horizon_s", 0.05), ("step_timing_min_s", 0.15),
+             ("step_timing_lo_m", 0.0), ("step_timing_hi_m", 0.08)]
+    logs = {}
+    for controller in ("block_diagram", "fused"):
+        wd, sim = W.make_simulator(_scenario(controller, extra))
+        sim.AdvanceTo(1.0)
+        ctx = sim.get_context()
+        logs[controller] = {k: lg.FindLog(ctx).data().T.copy() for k, lg in wd.loggers.items()}
+    for name in logs["block_diagram"]:
+        np.testing.assert_allclose(logs["fused"][name], logs["block_diagram"][name], rtol=0, atol=1e-9, err_msg=name)
+    fsm, dacc = logs["fused"]["fsm_state"][:, 0], logs["fused"]["desired_acceleration"]
+    k_change = np.flatnonzero(np.diff(fsm) != 0) + 1  # first sample in the new state
+    durations = {(int(fsm[a]), round((b - a) * 1e-3, 3)) for a, b in zip(k_change[:-1], k_change[1:])}
+    early = [d for s, d in durations if s % 2 == 0]
+    assert early and min(early) < 0.24 - 1e-6 and min(early) >= 0.15 - 1e-6, durations
+    entry = np.maximum.accumulate(np.where(np.diff(fsm, prepend=fsm[0]) != 0, np.arange(len(fsm)), 0)) * 1e-3
+    t = np.arange(len(fsm)) * 1e-3
+    past = (fsm % 2 == 1) & (t - entry > 0.4 * 0.4 + 2e-3)  # late swing, past its plan
+    assert past.sum() > 10
+    swing = np.where(fsm[past, None] == 1, dacc[past][:, 4:], dacc[past][:, :4])  # state 1: right leg swings
+    assert np.all(np.abs(swing).max(axis=1) > 0.0)
+    for key, value, match in (("late_swing_horizon_s", 0.01, "late_swing_horizon_s"),
+                              ("step_timing_min_s", 0.35, "step_timing_min_s")):
+        with pytest.raises(ScenarioError, match=match):
+            _scenario("fused", [(key, value)])

@@ -166,3 +166,83 @@ def test_implicit_planner_commands_the_updated_integrator_without_the_one_period
     with pytest.raises(ValueError, match="explicit, implicit"):
         MinimumJerkPlanner(integration="trapezoidal")
 
+
+
+def test_receding_plan_past_the_end_integrates_the_closed_form_jerk():
+    """Past the plan's end with a horizon T_h (late swing that does not freeze): one update adds
+    h · 6 a3(T_h) = h (60 e/T_h³ − 36 q̇/T_h² − 9 q̈/T_h) for a target at rest, e = θ̃ − q, onto the
+    integrator as it stands; as built (horizon 0) the frozen plan is integrated and the command is 0."""
+    h, Th, T_tot = 1e-3, 0.05, 0.2
+    s = np.zeros(minjerk.STATE_SIZE)
+    s[minjerk.I_PHASE] = 3.0
+    s[minjerk.I_TE] = T_tot  # the plan has expired
+    s[minjerk.I_ACC] = 4.0
+    s[minjerk.I_A3], s[minjerk.I_A4], s[minjerk.I_A5] = 1.0, 2.0, 3.0
+    q, qd, qdd = np.full(8, 0.1), np.full(8, -0.5), np.full(8, 4.0)
+    tgt = np.full(8, 0.6)
+    z = np.zeros(8)
+    mask = np.ones(8)
+    nxt, acc = minjerk.planner_step(s, np.concatenate([q, qd]), qdd, np.concatenate([tgt, z, z]), 3.0, T_tot, h, 0.03,
+                                    mask, ACCEL_LIMIT, Th)
+    jerk = 60 * (0.6 - 0.1) / Th**3 - 36 * (-0.5) / Th**2 - 9 * 4.0 / Th
+    np.testing.assert_allclose(nxt[minjerk.I_ACC], 4.0 + h * jerk, rtol=1e-12)
+    np.testing.assert_allclose(acc, 4.0 + h * jerk, rtol=1e-12)
+    assert nxt[minjerk.I_TE] == pytest.approx(T_tot + h)
+    built, acc0 = minjerk.planner_step(s, np.concatenate([q, qd]), qdd, np.concatenate([tgt, z, z]), 3.0, T_tot, h, 0.03,
+                                       mask, ACCEL_LIMIT)
+    np.testing.assert_array_equal(acc0, z)
+    np.testing.assert_allclose(built[minjerk.I_A3], 1.0)  # frozen, not re-planned
+
+
+def _perfect_joint(planner, schedule, h=1e-3):
+    """Close ``planner`` around a perfect joint (q̈ = command, exact over a period) with the target of
+    ``schedule(t)``; phase id 0 of duration 0.1 s. Returns times, q, command (joint 0)."""
+    ctx = planner.CreateDefaultContext()
+    q, qd, qdd = np.zeros(N_JOINTS), np.zeros(N_JOINTS), np.zeros(N_JOINTS)
+    planner.GetInputPort("phase").FixValue(ctx, [0.0, 0.1])
+    planner.GetInputPort("swing_mask").FixValue(ctx, np.ones(N_JOINTS))
+    ts, qs, cmd = [], [], []
+    for k in range(400):
+        t = k * h
+        tgt = np.zeros(3 * N_JOINTS)
+        tgt[:N_JOINTS] = schedule(t)
+        planner.GetInputPort("target").FixValue(ctx, tgt)
+        planner.GetInputPort("joint_state").FixValue(ctx, np.concatenate([q, qd]))
+        planner.GetInputPort("joint_acceleration").FixValue(ctx, qdd)
+        a = planner.GetOutputPort("desired_acceleration").Eval(ctx).copy()
+        ts.append(t), qs.append(q[0]), cmd.append(a[0])
+        q, qd, qdd = q + qd * h + 0.5 * a * h * h, qd + a * h, a
+        _update(planner, ctx)
+        ctx.SetTime((k + 1) * h)
+    return np.array(ts), np.array(qs), np.array(cmd)
+
+
+def test_late_swing_horizon_moves_the_joint_to_a_target_that_changes_after_the_plan():
+    """A 0.1-s plan to 1 rad, then the (balance) target moves to 1.5 rad with the foot still up: as
+    built the command is 0 after 0.1 s and the joint coasts; with a 0.05-s horizon it follows
+    x''' = 60 e/T_h³ − 36 ẋ/T_h² − 9 ẍ/T_h (poles (−3.64, −2.68 ± 3.05i)/T_h) to 1.5 rad. Before
+    the plan's end both are the same planner."""
+    from scipy.linalg import expm
+
+    Th = 0.05
+    target = lambda t: 1.0 if t < 0.1 - 1e-9 else 1.5  # noqa: E731
+    t, q0, a0 = _perfect_joint(MinimumJerkPlanner(), target)
+    _, q1, a1 = _perfect_joint(MinimumJerkPlanner(horizon=Th), target)
+    during = t <= 0.1 + 1e-9
+    np.testing.assert_array_equal(q1[during], q0[during])
+    assert abs(q0[during][-1] - 1.0) < 0.02
+    # as built: zero command after the plan, the joint coasts at the velocity it has (here away from 1.5 rad)
+    late = t > 0.1 + 1.5e-3
+    assert np.all(a0[late] == 0.0) and np.allclose(np.diff(q0[late], 2), 0.0, atol=1e-12) and abs(q0[-1] - 1.5) > 0.4
+    assert abs(q1[-1] - 1.5) < 0.005  # 6 T_h after the jump
+    # the continuous closed loop from the state at the plan's end (error e = x − 1.5)
+    A = np.array([[0, 1, 0], [0, 0, 1], [-60 / Th**3, -36 / Th**2, -9 / Th]])
+    k0 = int(np.flatnonzero(during)[-1])
+    h = 1e-3
+    x0 = np.array([q1[k0] - 1.5, (q1[k0 + 1] - q1[k0 - 1]) / (2 * h), 0.0])
+    after = t > t[k0]
+    pred = np.array([(expm(A * (tk - t[k0])) @ x0)[0] + 1.5 for tk in t[after]])
+    # the discrete loop (1-ms latency, Euler jerk) against the continuous law: within 3 % of the 0.5-rad step
+    assert np.max(np.abs(q1[after] - pred)) < 0.015
+    with pytest.raises(ValueError, match="horizon"):
+        MinimumJerkPlanner(horizon=0.01)

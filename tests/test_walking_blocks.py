@@ -333,9 +333,10 @@ def test_leg_selector_routing_and_feedthrough():
 # --------------------------------------------------------------------------------------
 # gait state machine, §6.1
 # --------------------------------------------------------------------------------------
-def _run_fsm(contact_fn, t_end, h=H, **kwargs):
+def _run_fsm(contact_fn, t_end, h=H, sensors_fn=None, **kwargs):
     """Step the FSM by hand (as the simulator would) and return the state sampled
-    before each update, the transition times and the sampled outputs."""
+    before each update, the transition times and the sampled outputs (``sensors_fn(t)``: the
+    13 body sensors of the XcoM step timing)."""
     fsm = GaitStateMachine(h, **kwargs)
     ctx = fsm.CreateDefaultContext()
     rows, transitions = [], []
@@ -343,6 +344,8 @@ def _run_fsm(contact_fn, t_end, h=H, **kwargs):
         t = k * h
         ctx.SetTime(t)
         fsm.GetInputPort("contact").FixValue(ctx, contact_fn(t))
+        if sensors_fn is not None:
+            fsm.GetInputPort("body_sensors").FixValue(ctx, sensors_fn(t))
         out = {name: fsm.GetOutputPort(name).Eval(ctx).copy()
                for name in ("phase", "left_stance", "early", "swing_mask", "state", "trailing_stance")}
         rows.append((t, out))
@@ -633,3 +636,36 @@ def test_compiled_kinematics_equal_drakes_on_random_states(walker_sensors):
         np.testing.assert_allclose(w, V.rotational(), atol=1e-15)
         np.testing.assert_allclose(vest.vestibular.sensors(x), vest.vestibular.sensors_drake(x), atol=1e-12)
         np.testing.assert_allclose(contact.sphere_heights(x), contact.sphere_heights_drake(x), atol=1e-14)
+
+
+def test_fsm_xcom_step_timing_ends_early_swing_sooner_once_the_xcom_leaves_its_band():
+    """walker.supraspinal.step_timing on scripted sensors (StepDur 0.5 s: early swing 0.3 s; T_min 0.2 s,
+    band [−0.03, 0.2] m): ξ = d_L,z + v_z/ω0 (left stance), −(d_R,z + v_z/ω0) (right stance)."""
+    from walker.sensors.layout import D_LEFT, D_RIGHT, V_HEADING
+    from walker.supraspinal.step_timing import OMEGA0, xcom_inward
+
+    def sensors(dl_z=0.05, dr_z=-0.05, v_z=0.0):
+        x = np.zeros(13)
+        x[D_LEFT + 2], x[D_RIGHT + 2], x[V_HEADING + 2] = dl_z, dr_z, v_z
+        return x
+
+    assert xcom_inward(sensors(0.05, v_z=-0.5), True) == pytest.approx(0.05 - 0.5 / OMEGA0)
+    assert xcom_inward(sensors(dr_z=-0.05, v_z=-0.5), False) == pytest.approx(0.05 + 0.5 / OMEGA0)
+    contact = lambda t: [1.0, float(t >= 0.45)]  # noqa: E731  right heel strike at 0.45 s
+    on = dict(timing_min=0.2, xcom_band=(-0.03, 0.2))
+    # inside the band: as built (0.3 s)
+    _, _, tr = _run_fsm(contact, 0.5, sensors_fn=lambda t: sensors(), **on)
+    assert tr[0][1:] == (0, 1) and tr[0][0] == pytest.approx(0.3)
+    # pushed to the left at 0.1 s: v_z = −0.5 m/s, ξ = 0.05 − 0.16 < −0.03 -> ends at T_min
+    _, _, tr = _run_fsm(contact, 0.5, sensors_fn=lambda t: sensors(v_z=-0.5 if t >= 0.1 else 0.0), **on)
+    assert tr[0][0] == pytest.approx(0.2)
+    # ... and after T_min at the first update with ξ outside the band
+    _, _, tr = _run_fsm(contact, 0.5, sensors_fn=lambda t: sensors(v_z=-0.5 if t >= 0.25 else 0.0), **on)
+    assert tr[0][0] == pytest.approx(0.25)
+    # right stance (state 2 after the heel strike at 0.45 s): d_R,z = −0.3 m, ξ = 0.3 > 0.2 -> 0.2 s after it
+    _, _, tr = _run_fsm(contact, 0.8, sensors_fn=lambda t: sensors(dr_z=-0.3), **on)
+    assert tr[1][1:] == (1, 2) and tr[2][1:] == (2, 3) and tr[2][0] - tr[1][0] == pytest.approx(0.2)
+    # as built: no sensor input, the timing is that of test_fsm_transitions_from_scripted_contacts
+    assert not GaitStateMachine(H).HasInputPort("body_sensors")
+    with pytest.raises(ValueError, match="step timing minimum"):
+        GaitStateMachine(H, timing_min=0.3)

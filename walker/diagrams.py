@@ -318,7 +318,7 @@ def _sensor_layer(body, period: float, *, state_estimate_tau: float, state_estim
 def _supraspinal_layer(period: float, *, force_distribution: str, distribution_iterations=None, distribution_exclude=(),
                        limit_aware: bool = False, torque_lead=0.0, schedule=None, fsm=None, balance=None,
                        planner_integration: str = "explicit", log: Sequence[str] = (), obstacle_override=None,
-                       heading=None):
+                       heading=None, plan_horizon: float = 0.0):
     """Supraspinal layer (MODEL_SPEC §6): the movement goals (a ``schedule`` for the fixed trunk,
     state machine + balance control for walking), the minimum-jerk planner and the internal model
     (inverse dynamics, force distribution, inverse muscle model).
@@ -327,10 +327,12 @@ def _supraspinal_layer(period: float, *, force_distribution: str, distribution_i
     ``moment_arms``, ``force_length``, ``force_velocity``, ``fiber_length`` and (walking)
     ``body_sensors``, ``contact``. Outputs ``descending_command`` (22), ``desired_acceleration``
     (8), ``desired_torque`` (8, τ̃ of the inverse dynamics), ``target`` (24) and (walking)
-    ``left_stance``, ``trailing_stance``, ``fsm_state``.
+    ``left_stance``, ``trailing_stance``, ``fsm_state``. ``plan_horizon``: the planner's re-planning
+    horizon past the end of its plan (:class:`MinimumJerkPlanner`; 0 = as built).
     """
     b = DiagramBuilder()
-    planner = b.AddNamedSystem("planner", MinimumJerkPlanner(period=period, integration=planner_integration))
+    planner = b.AddNamedSystem("planner", MinimumJerkPlanner(period=period, integration=planner_integration,
+                                                             horizon=plan_horizon))
     b.ExportInput(planner.GetInputPort("joint_state"), "joint_state")
     b.ExportInput(planner.GetInputPort("joint_acceleration"), "joint_acceleration")
     if schedule is not None:
@@ -343,6 +345,8 @@ def _supraspinal_layer(period: float, *, force_distribution: str, distribution_i
         b.AddNamedSystem("balance_control", balance)
         b.ExportInput(fsm.GetInputPort("contact"), "contact")
         b.ExportInput(balance.GetInputPort("body_sensors"), "body_sensors")
+        if fsm.body_sensors_port is not None:  # the XcoM step timing (walker.supraspinal.step_timing)
+            b.ConnectInput("body_sensors", fsm.body_sensors_port)
         b.Connect(fsm.GetOutputPort("left_stance"), balance.GetInputPort("left_stance"))
         b.Connect(fsm.GetOutputPort("early"), balance.GetInputPort("early"))
         target = balance.GetOutputPort("target")
@@ -467,7 +471,7 @@ def _add_layers(builder, period, *, fixed_trunk: bool, trunk_height: float = 1.5
                 state_estimate_tau=STATE_ESTIMATE_TAU, state_estimate_x0=None, distribution_iterations=None,
                 distribution_exclude=(), limit_aware=False, torque_lead=0.0, schedule=None, fsm=None, balance=None,
                 params=None, external_torque: bool = False, planner_integration: str = "explicit",
-                log: Sequence[LogName] = (), obstacle_override=None, obstacles=(), heading=None):
+                log: Sequence[LogName] = (), obstacle_override=None, obstacles=(), heading=None, plan_horizon: float = 0.0):
     """One sub-diagram per layer (:data:`LAYERS`) in ``builder``, wired through their named ports.
 
     Returns the layers (name -> sub-diagram), the :class:`walker.body.plant.Body`, the leaf
@@ -485,7 +489,7 @@ def _add_layers(builder, period, *, fixed_trunk: bool, trunk_height: float = 1.5
         period, force_distribution=force_distribution, distribution_iterations=distribution_iterations,
         distribution_exclude=distribution_exclude, limit_aware=limit_aware, torque_lead=torque_lead, schedule=schedule,
         fsm=fsm, balance=balance, planner_integration=planner_integration, log=log, obstacle_override=obstacle_override,
-        heading=heading)
+        heading=heading, plan_horizon=plan_horizon)
     spi_d, reflex = _spinal_layer(period, walking=not fixed_trunk, params=params, log=log)
     L = {}
     for name, d in zip(LAYERS, (sen_d, sup_d, spi_d, mus_d, body_d)):
@@ -741,7 +745,8 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
                  distribution_iterations: int | None = None, builder: DiagramBuilder | None = None,
                  log: Sequence[LogName] = (), external_torque: bool = False, obstacle_override=None,
                  obstacles=(), heading_offset: float = 0.0, heading_band: float = 0.0,
-                 heading_target: float = 0.0) -> WalkerDiagram:
+                 heading_target: float = 0.0, late_swing_horizon: float = 0.0, step_timing_min: float = 0.0,
+                 step_timing_band: tuple[float, float] = (-0.03, 0.2)) -> WalkerDiagram:
     """The walking model (MODEL_SPEC §1.2): free body on the ground, spinal and supraspinal layers.
 
     Signal flow in addition to :func:`build_fixed_trunk`::
@@ -784,6 +789,11 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
     :class:`walker.supraspinal.heading.HeadingControl` between the balance control and the planner
     (band half-width ``heading_band`` and desired heading ``heading_target`` [rad]; the world
     sensors' heading -> hip-roll offset); 0 (default) = as built, no such block.
+    ``late_swing_horizon`` [s] > 0: a swing that outlasts its plan keeps re-planning to the current
+    target with this remaining time (:func:`walker.supraspinal.minjerk.receding_update`; an
+    extension); 0 (default) = as built, the command is 0 once the plan has expired.
+    ``step_timing_min`` [s] > 0: early swing also ends after this time once the lateral XcoM is
+    outside ``step_timing_band`` [m] (:mod:`walker.supraspinal.step_timing`; an extension); 0 = as built.
     """
     check_contact_solver(contact_solver)
     x0 = state_estimate_initial(state_estimate_start)
@@ -791,14 +801,16 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
     own = builder is None
     if own:
         builder = DiagramBuilder()
-    fsm = GaitStateMachine(period, STEP_DURATION if step_duration is None else step_duration, double_support)
+    fsm = GaitStateMachine(period, STEP_DURATION if step_duration is None else step_duration, double_support,
+                           step_timing_min, step_timing_band)
     balance = BalanceControl(period, params=params)
     heading = HeadingControl(heading_offset, heading_band, heading_target) if heading_offset > 0.0 else None
     L, body, core, pulse = _add_layers(builder, period, fixed_trunk=False, contact_solver=contact_solver, ground=ground,
                                        push=push, muscle_substeps=muscle_substeps, force_distribution=force_distribution,
                                        state_estimate_x0=x0, distribution_iterations=distribution_iterations, fsm=fsm,
                                        balance=balance, params=params, external_torque=external_torque, log=log,
-                                       obstacle_override=obstacle_override, obstacles=obstacles, heading=heading)
+                                       obstacle_override=obstacle_override, obstacles=obstacles, heading=heading,
+                                       plan_horizon=late_swing_horizon)
     loggers = _log(builder, {
         "plant_state": L["body"].GetOutputPort("plant_state"),
         "contact": L["sensors"].GetOutputPort("contact"),

@@ -96,8 +96,9 @@ from .supraspinal.obstacle import OVERRIDE_SIZE, apply_override, check_override
 from .supraspinal.heading import HEADING_SLOT, LEFT_TURN_LATERAL, HeadingControl, apply_heading_offset, heading_offset
 from .supraspinal.internal_model import (FL_FV_FLOOR, FORCE_DISTRIBUTION_METHODS, InverseDynamics, _MC, _base_state_into,
                                          _inverse_muscle, _scatter_joints, distribute_forces, leg_inverse_dynamics)
-from .supraspinal.planner import ACCEL_LIMIT, FREEZE_BELOW
+from .supraspinal.planner import ACCEL_LIMIT, FREEZE_BELOW, check_horizon
 from .supraspinal.state_machine import STEP_DURATION, GaitStateMachine
+from .supraspinal.step_timing import early_swing_ends
 
 # --------------------------------------------------------------------------------------
 # layouts (module constants: numba freezes them into the kernels)
@@ -147,8 +148,9 @@ _M_F, _M_FL, _M_FV, _M_VCE, _M_LCE = (W_MSIG + k * _NM for k in range(5))
 # float constants ``fc`` (indices)
 (F_H, F_A_EST, F_B_EST, F_A_DER, F_B_DER, F_CINV_DER, F_A_SEN, F_B_SEN, F_A_BAL, F_A_REFL, F_REFL_TAU, F_KL, F_KV, F_HH,
  F_DUR_EARLY, F_DUR_LATE, F_EARLY_SWING, F_DOUBLE_SUPPORT, F_FLOOR, F_GROUND, F_RADIUS, F_LIM_K, F_LIM_W,
- F_FREEZE, F_ACC_LIMIT, F_HEAD_OFFSET, F_HEAD_BAND, F_HEAD_DESIRED, F_HEAD_SIGN) = range(29)
-N_FC = 29
+ F_FREEZE, F_ACC_LIMIT, F_HEAD_OFFSET, F_HEAD_BAND, F_HEAD_DESIRED, F_HEAD_SIGN, F_PLAN_HORIZON, F_TIMING_MIN,
+ F_TIMING_LO, F_TIMING_HI) = range(33)
+N_FC = 33
 # int constants ``ic``
 I_NQ, I_NV, I_ITER, I_SUBSTEPS, I_CIQ, I_CIVX, I_RIQ, I_RIV = range(8)
 N_IC = 8
@@ -364,6 +366,10 @@ def fused_update_into(cn, t, c, w, vdot_plant, cf, ci):
     tol = 0.5 * h
     if s % 2 == 0:
         s_next = s + 1 if t - t_entry >= fc[F_EARLY_SWING] - tol else s
+        if fc[F_TIMING_MIN] > 0.0 and s_next == s and early_swing_ends(
+                t - t_entry, fc[F_EARLY_SWING], tol, c[C_BODY:C_BODY + N_BODY], s < 2, fc[F_TIMING_MIN], fc[F_TIMING_LO],
+                fc[F_TIMING_HI]):
+            s_next = s + 1  # the XcoM step timing (walker.supraspinal.step_timing)
     else:
         swing_contact = (w[W_CONTACT + 1] > 0.5) if s == 1 else (w[W_CONTACT] > 0.5)
         s_next = (s + 1) % 4 if swing_contact else s
@@ -381,7 +387,7 @@ def fused_update_into(cn, t, c, w, vdot_plant, cf, ci):
         qdd[k] = vdot_plant[vj[k]]
     s_plan, acc = minjerk.planner_step(c[C_PLAN:C_PLAN + minjerk.STATE_SIZE], w[W_JS:W_JS + 2 * _NJ], qdd,
                                        w[W_TARGET:W_TARGET + 3 * _NJ], w[W_PHASE], w[W_PHASE + 1], h, fc[F_FREEZE],
-                                       w[W_MASK:W_MASK + _NJ], fc[F_ACC_LIMIT])
+                                       w[W_MASK:W_MASK + _NJ], fc[F_ACC_LIMIT], fc[F_PLAN_HORIZON])
     cn[C_PLAN:C_PLAN + minjerk.STATE_SIZE] = s_plan
     cn[C_DACC:C_DACC + _NJ] = acc
     # stretch reflex filters
@@ -423,7 +429,8 @@ class FusedController(LeafSystem):
     def __init__(self, body, period: float, *, muscle_substeps: int | None, force_distribution: str, params,
                  state_estimate_x0, step_duration: float, double_support: float, distribution_iterations: int | None = None,
                  obstacle_override=None, heading_offset: float = 0.0, heading_band: float = 0.0,
-                 heading_target: float = 0.0):
+                 heading_target: float = 0.0, late_swing_horizon: float = 0.0, step_timing_min: float = 0.0,
+                 step_timing_band: tuple[float, float] = (-0.03, 0.2)):
         super().__init__()
         if force_distribution not in FORCE_DISTRIBUTION_METHODS or FORCE_DISTRIBUTION_METHODS[force_distribution] is None:
             allowed = [k for k, v in FORCE_DISTRIBUTION_METHODS.items() if v is not None]
@@ -434,7 +441,7 @@ class FusedController(LeafSystem):
         nq, nv = plant.num_positions(), plant.num_velocities()
         self.num_plant_states, self.nv = nq + nv, nv
         # the blocks of the diagram, built (not added) only to read their constants
-        fsm = GaitStateMachine(h, step_duration, double_support)
+        fsm = GaitStateMachine(h, step_duration, double_support, step_timing_min, step_timing_band)  # checks the values
         balance = BalanceControl(h, params=params)
         reflex = StretchReflex(period=h)
         stance = {leg: DelayedStanceReflexes(leg, h, params) for leg in ("left", "right")}
@@ -464,6 +471,9 @@ class FusedController(LeafSystem):
         heading = HeadingControl(heading_offset, heading_band, heading_target)  # checks the values
         fc[F_HEAD_OFFSET], fc[F_HEAD_BAND], fc[F_HEAD_DESIRED] = heading.offset, heading.band, heading.desired
         fc[F_HEAD_SIGN] = LEFT_TURN_LATERAL
+        check_horizon(late_swing_horizon)
+        fc[F_PLAN_HORIZON] = late_swing_horizon
+        fc[F_TIMING_MIN], (fc[F_TIMING_LO], fc[F_TIMING_HI]) = fsm.timing_min, fsm.xcom_band
         r = inv_dyn._rnea
         ic = np.zeros(N_IC, np.int64)
         ic[I_NQ], ic[I_NV] = nq, nv
@@ -616,7 +626,8 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = body_mod.D
                        double_support: float = 0.0, push: bool = False, ground: str = "half_space",
                        distribution_iterations: int | None = None, builder: DiagramBuilder | None = None,
                        obstacle_override=None, obstacles=(), heading_offset: float = 0.0, heading_band: float = 0.0,
-                       heading_target: float = 0.0) -> FusedWalkerDiagram:
+                       heading_target: float = 0.0, late_swing_horizon: float = 0.0, step_timing_min: float = 0.0,
+                       step_timing_band: tuple[float, float] = (-0.03, 0.2)) -> FusedWalkerDiagram:
     """The walking model of :func:`walker.diagrams.build_walker` (same arguments, same trajectories)
     with the controller as one :class:`FusedController`.
 
@@ -648,7 +659,8 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = body_mod.D
         state_estimate_x0=x0, step_duration=STEP_DURATION if step_duration is None else step_duration,
         double_support=double_support, distribution_iterations=distribution_iterations,
         obstacle_override=obstacle_override, heading_offset=heading_offset, heading_band=heading_band,
-        heading_target=heading_target))
+        heading_target=heading_target, late_swing_horizon=late_swing_horizon, step_timing_min=step_timing_min,
+        step_timing_band=step_timing_band))
     builder.Connect(plant.get_state_output_port(), ctrl.plant_state_port)
     builder.Connect(plant.get_generalized_acceleration_output_port(), ctrl.generalized_acceleration_port)
     # C++ split: [logged signals, other block outputs, generalized force]; ONE logger for all the logged

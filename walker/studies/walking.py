@@ -27,6 +27,7 @@ from ..diagrams import build_walker
 from ..fused import build_fused_walker
 from ..model.params import DATA_DIR, LEGS, MUSCLE_NAMES, PARAM_GROUPS, PARAM_NAMES, ControllerParams, params_vector, raw
 from ..model.scenario import ScenarioError, dump_scenario, field, load_scenario
+from ..supraspinal.planner import FREEZE_BELOW
 from . import plots
 from .animation import write_replay
 from .gait_analysis import CLINICAL, analyse_gait, clinical_angles, heel_strike_indices, markers_at
@@ -99,10 +100,30 @@ class WalkScenario:
                                     doc="direction control: half-width of the band around heading_target_deg")
     heading_target_deg: float = field(0.0, range=(-180.0, 180.0),
                                       doc="direction control: desired trunk heading, positive = left of the start heading")
+    late_swing_horizon_s: float = field(0.0, range=(0.0, 0.3),
+                                        doc="late swing that does not freeze (an extension, issue 10): once the swing "
+                                            "outlasts its plan, re-plan to the current target with this remaining time "
+                                            "(>= 0.03 s); 0 = off (as built: the command is 0 after the plan)")
+    step_timing_min_s: float = field(0.0, range=(0.0, 0.5),
+                                     doc="XcoM step timing (walker.supraspinal.step_timing, an extension, issue 10): early "
+                                         "swing also ends after this time once the lateral XcoM leaves the band "
+                                         "[step_timing_lo_m, step_timing_hi_m] around the stance ankle; 0 = off (as built)")
+    step_timing_lo_m: float = field(-0.03, range=(-0.5, 0.5),
+                                    doc="XcoM step timing: lower bound of ξ (XcoM from the stance ankle toward the swing side)")
+    step_timing_hi_m: float = field(0.2, range=(-0.5, 0.5), doc="XcoM step timing: upper bound of ξ")
     params: ControllerParams = field(ControllerParams())
 
     def check(self):
         check_contact_solver(self.contact_solver)
+        if 0.0 < self.late_swing_horizon_s < FREEZE_BELOW:
+            raise ScenarioError(f"late_swing_horizon_s = {self.late_swing_horizon_s} is out of range: allowed 0 (off) or "
+                                f"[{FREEZE_BELOW:g}, 0.3] s")
+        if self.step_timing_min_s and not 0.05 <= self.step_timing_min_s < 0.6 * self.step_duration_s:
+            raise ScenarioError(f"step_timing_min_s = {self.step_timing_min_s} is out of range: allowed 0 (off) or "
+                                f"[0.05, {0.6 * self.step_duration_s:g}) s (below the early swing, 0.6 step_duration_s)")
+        if not self.step_timing_lo_m < self.step_timing_hi_m:
+            raise ScenarioError(f"step_timing_lo_m = {self.step_timing_lo_m} must be below step_timing_hi_m = "
+                                f"{self.step_timing_hi_m}")
         if self.controller == "fused" and self.force_distribution in ("nnls", "min_stimulation"):
             raise ScenarioError(f"force_distribution = {self.force_distribution} needs controller = block_diagram (the fused "
                                 "controller compiles the pseudo-inverse only); allowed with controller = fused: as_built, paper")
@@ -172,7 +193,9 @@ def build_options(scn: WalkScenario) -> dict:
                 state_estimate_start=scn.state_estimate_start, step_duration=scn.step_duration_s,
                 double_support=scn.double_support_s, ground=scn.ground,
                 distribution_iterations=scn.force_distribution_iterations or None, heading_offset=scn.heading_offset_rad,
-                heading_band=float(np.radians(scn.heading_band_deg)), heading_target=float(np.radians(scn.heading_target_deg)))
+                heading_band=float(np.radians(scn.heading_band_deg)), heading_target=float(np.radians(scn.heading_target_deg)),
+                late_swing_horizon=scn.late_swing_horizon_s, step_timing_min=scn.step_timing_min_s,
+                step_timing_band=(scn.step_timing_lo_m, scn.step_timing_hi_m))
 
 
 def initial_options(scn: WalkScenario) -> dict:

@@ -84,12 +84,15 @@ STATE_SIZE = 4 * N_J + 2
 
 
 @njit(cache=True)
-def planner_update(state, q, qd, qdd, x_t, v_t, a_t, phase_id, duration, h, freeze_below):
+def planner_update(state, q, qd, qdd, x_t, v_t, a_t, phase_id, duration, h, freeze_below, horizon=0.0):
     """One period of the online planner (MODEL_SPEC §6.4); returns the next state.
 
     ``state`` layout: [acc integrators(8), frozen a3(8), a4(8), a5(8), t_e, phase_id].
     A new ``phase_id`` resets the integrators and the phase timer (the reference
     model resets its acceleration integrators at every EarlyLate edge).
+    ``horizon`` [s] > 0: once the plan has expired (``t_e ≥ T_tot``, the foot not yet down)
+    the planner keeps re-planning with the remaining time held at ``horizon``
+    (:func:`receding_update`); 0 = as built (nothing is planned after expiry).
     """
     s = state.copy()
     n = q.shape[0]
@@ -100,6 +103,8 @@ def planner_update(state, q, qd, qdd, x_t, v_t, a_t, phase_id, duration, h, free
             s[i] = 0.0
     t_e = s[I_TE]
     T = duration - t_e
+    if horizon > 0.0 and t_e >= duration - 1e-9:
+        return receding_update(s, q, qd, qdd, x_t, v_t, a_t, h, horizon)
     if T >= freeze_below:
         a3, a4, a5 = coefficients(q, qd, qdd, x_t, v_t, a_t, T)
         for i in range(n):
@@ -117,22 +122,54 @@ def planner_update(state, q, qd, qdd, x_t, v_t, a_t, phase_id, duration, h, free
 
 
 @njit(cache=True)
-def commanded_acceleration(state, mask, duration, limit):
-    """``clip(∫j, ±limit) · mask · [t_e < T_tot]`` — the planner's output law (§6.4)."""
+def receding_update(s, q, qd, qdd, x_t, v_t, a_t, h, horizon):
+    r"""The planner past the end of its plan (``planner_update(..., horizon > 0)``; an extension, not
+    in the original, whose command is 0 there): re-plan from the measured state to the current
+    target with the remaining time held at ``horizon`` = :math:`T_h` and integrate the plan's initial
+    jerk, ``∫j += h · 6 a_3(T_h)``, onto the integrator as it stands (no reset). ``s`` is modified
+    and returned; ``t_e`` keeps counting.
+
+    For a joint that follows its command (:math:`\ddot q = \int j`) and a fixed target at rest this
+    is the linear law
+
+    .. math::
+
+        \dddot q = 6 a_3 = \frac{60\,(x_T - q)}{T_h^3} - \frac{36\,\dot q}{T_h^2} - \frac{9\,\ddot q}{T_h},
+
+    whose poles :math:`s T_h` are the roots of :math:`\sigma^3 + 9\sigma^2 + 36\sigma + 60`
+    (−3.64 and −2.68 ± 3.05i: stable, settling time ≈ 1.5 T_h), so the leg keeps moving to the
+    balance target instead of coasting at zero commanded acceleration.
+    """
+    a3, a4, a5 = coefficients(q, qd, qdd, x_t, v_t, a_t, horizon)
+    n = q.shape[0]
+    for i in range(n):
+        s[N_J + i] = a3[i]
+        s[2 * N_J + i] = a4[i]
+        s[3 * N_J + i] = a5[i]
+        s[i] += h * 6.0 * a3[i]
+    s[I_TE] = s[I_TE] + h
+    return s
+
+
+@njit(cache=True)
+def commanded_acceleration(state, mask, duration, limit, horizon=0.0):
+    """``clip(∫j, ±limit) · mask · [t_e < T_tot]`` — the planner's output law (§6.4); with
+    ``horizon > 0`` (:func:`receding_update`) the factor ``[t_e < T_tot]`` is dropped."""
     n = mask.shape[0]
     out = np.zeros(n)
-    if state[I_TE] < duration - 1e-9:
+    if horizon > 0.0 or state[I_TE] < duration - 1e-9:
         for i in range(n):
             out[i] = min(max(state[i], -limit), limit) * mask[i]
     return out
 
 
 @njit(cache=True)
-def planner_step(state, joint_state, qdd, target, phase_id, duration, h, freeze_below, mask, limit):
+def planner_step(state, joint_state, qdd, target, phase_id, duration, h, freeze_below, mask, limit, horizon=0.0):
     """:func:`planner_update` and :func:`commanded_acceleration` in one call, on the blocks'
     packed vectors (``joint_state`` = [q, q̇], ``target`` = [angles, velocities,
-    accelerations]). Returns ``(next state, desired acceleration)``."""
+    accelerations]). Returns ``(next state, desired acceleration)``. ``horizon``: see
+    :func:`planner_update` (0 = as built)."""
     n = N_J
     s = planner_update(state, joint_state[:n], joint_state[n:], qdd, target[:n], target[n:2 * n], target[2 * n:],
-                       phase_id, duration, h, freeze_below)
-    return s, commanded_acceleration(s, mask, duration, limit)
+                       phase_id, duration, h, freeze_below, horizon)
+    return s, commanded_acceleration(s, mask, duration, limit, horizon)

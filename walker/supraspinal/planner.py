@@ -15,6 +15,17 @@ ACCEL_LIMIT = float(_PLANNER["accel_saturation_rad_s2"])
 FREEZE_BELOW = float(_PLANNER["minimum_jerk_freeze_below_s"])
 
 
+#: allowed re-planning horizon past the plan's end [s] (0 = off, as built)
+HORIZON_RANGE = (FREEZE_BELOW, 0.3)
+
+
+def check_horizon(horizon: float) -> None:
+    """A clear error for a re-planning horizon outside 0 (off) or :data:`HORIZON_RANGE`."""
+    if horizon != 0.0 and not HORIZON_RANGE[0] <= horizon <= HORIZON_RANGE[1]:
+        raise ValueError(f"late-swing re-planning horizon = {horizon} s is out of range: allowed 0 (off) or "
+                         f"[{HORIZON_RANGE[0]:g}, {HORIZON_RANGE[1]:g}] s")
+
+
 class MinimumJerkPlanner(LeafSystem):
     """Online minimum-jerk planner for the 8 leg joints (MODEL_SPEC §6.4, paper eqs. 3–9).
 
@@ -38,6 +49,11 @@ class MinimumJerkPlanner(LeafSystem):
     authors' continuous-time (ode15s) fixed-trunk model (issue 11); the discrete state and its
     update are the same in both.
 
+    ``horizon`` [s] > 0 (an extension, not in the original): a phase that outlasts its plan (late
+    swing with the foot still up) keeps re-planning to the current target with the remaining time
+    held at ``horizon`` instead of commanding 0 (:func:`walker.supraspinal.minjerk.receding_update`);
+    0 = as built.
+
     Inputs: ``joint_state`` (16: q, q̇), ``joint_acceleration`` (8: q̈),
     ``target`` (24: angles, velocities, accelerations), ``phase`` (2: id, duration
     T_tot [s]), ``swing_mask`` (8: 1 = joint is planned).
@@ -46,10 +62,12 @@ class MinimumJerkPlanner(LeafSystem):
     #: ``integration`` choices: the as-built state output, or the updated integrator (feedthrough)
     INTEGRATIONS = ("explicit", "implicit")
 
-    def __init__(self, period: float = 1e-3, integration: str = "explicit"):
+    def __init__(self, period: float = 1e-3, integration: str = "explicit", horizon: float = 0.0):
         super().__init__()
         if integration not in self.INTEGRATIONS:
             raise ValueError(f"planner integration must be one of {', '.join(self.INTEGRATIONS)}, got {integration!r}")
+        check_horizon(horizon)
+        self.horizon = float(horizon)
         self.period = float(period)
         self.integration = integration
         self.joint_state_port = self.DeclareVectorInputPort("joint_state", 2 * N_JOINTS)
@@ -73,7 +91,7 @@ class MinimumJerkPlanner(LeafSystem):
         return minjerk.planner_step(
             context.get_discrete_state(self._plan_index).get_value(), self.joint_state_port.Eval(context),
             self.joint_acceleration_port.Eval(context), self.target_port.Eval(context), phase[0], phase[1],
-            self.period, FREEZE_BELOW, self.swing_mask_port.Eval(context), ACCEL_LIMIT,
+            self.period, FREEZE_BELOW, self.swing_mask_port.Eval(context), ACCEL_LIMIT, self.horizon,
         )
 
     def _CalcUpdatedAcceleration(self, context, output):

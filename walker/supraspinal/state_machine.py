@@ -6,6 +6,8 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from ..model.params import N_JOINTS, N_JOINTS_LEG, raw
+from ..sensors.layout import N_BODY
+from .step_timing import early_swing_ends
 
 _CONTROL = raw()["control"]
 _FSM = _CONTROL["fsm"]
@@ -22,6 +24,18 @@ EARLY_SWING_DURATION = float(_FSM["early_to_late_after_s"])
 #: planner phase durations T_tot [s] (§6.4): early StepDur·0.6, late StepDur·0.4
 PHASE_DURATION_EARLY = float(_FSM["early_swing_T_s"])
 PHASE_DURATION_LATE = float(_FSM["late_swing_T_s"])
+
+
+def check_step_timing(timing_min: float, xcom_band, early_swing_duration: float) -> tuple[float, tuple[float, float]]:
+    """``(timing_min, (ξ_lo, ξ_hi))`` checked: 0 (off) or in [0.05 s, the early swing's duration), ξ_lo < ξ_hi."""
+    timing_min = float(timing_min)
+    lo, hi = (float(x) for x in xcom_band)
+    if timing_min != 0.0 and not 0.05 <= timing_min < early_swing_duration:
+        raise ValueError(f"step timing minimum early swing = {timing_min} s is out of range: allowed 0 (off) or "
+                         f"[0.05, {early_swing_duration:g}) s (below the as-built early swing)")
+    if not lo < hi:
+        raise ValueError(f"step timing XcoM band ({lo}, {hi}) m: the lower bound must be below the upper")
+    return timing_min, (lo, hi)
 
 
 class GaitStateMachine(LeafSystem):
@@ -70,9 +84,15 @@ class GaitStateMachine(LeafSystem):
       strike, while the trailing (new swing) leg keeps its stance reflexes
       (:class:`walker.spinal.leg_selector.LegSelector`); always 0 as built (``double_support = 0``: the
       trailing leg switches to swing control at once, MODEL_SPEC §8 item 12).
+
+    ``timing_min`` [s] > 0 (an extension, :mod:`walker.supraspinal.step_timing`): early swing also
+    ends once it has lasted ``timing_min`` and the lateral XcoM is outside ``xcom_band`` (ξ_lo, ξ_hi)
+    [m]; then the block has a further input ``body_sensors`` (13, the filtered body sensors of §2.10).
+    0 (default) = as built, no such input.
     """
 
-    def __init__(self, period: float = 5e-4, step_duration: float = STEP_DURATION, double_support: float = 0.0):
+    def __init__(self, period: float = 5e-4, step_duration: float = STEP_DURATION, double_support: float = 0.0,
+                 timing_min: float = 0.0, xcom_band: tuple[float, float] = (-0.03, 0.2)):
         super().__init__()
         self.period = float(period)
         if not 0.2 <= step_duration <= 1.0:
@@ -86,7 +106,9 @@ class GaitStateMachine(LeafSystem):
         scale = self.step_duration / STEP_DURATION
         self.early_swing_duration = EARLY_SWING_DURATION * scale
         self.phase_durations = (PHASE_DURATION_EARLY * scale, PHASE_DURATION_LATE * scale)
+        self.timing_min, self.xcom_band = check_step_timing(timing_min, xcom_band, self.early_swing_duration)
         self.contact_port = self.DeclareVectorInputPort("contact", 2)
+        self.body_sensors_port = self.DeclareVectorInputPort("body_sensors", N_BODY) if self.timing_min > 0.0 else None
         self._state_index = self.DeclareDiscreteState(np.zeros(3))
         # every output is a function of the FSM state alone, so each is kept as its own
         # discrete-state group, rewritten at each transition, and read by a C++ state port
@@ -143,6 +165,10 @@ class GaitStateMachine(LeafSystem):
         contact = self.contact_port.Eval(context)
         s_next = self.next_state(s, t - t_entry, contact[0] > 0.5, contact[1] > 0.5, tol=0.5 * self.period,
                                  early_swing_duration=self.early_swing_duration)
+        if self.timing_min > 0.0 and s % 2 == 0 and s_next == s and early_swing_ends(
+                t - t_entry, self.early_swing_duration, 0.5 * self.period, self.body_sensors_port.Eval(context), s < 2,
+                self.timing_min, *self.xcom_band):
+            s_next = s + 1  # the XcoM rule ends early swing sooner (walker.supraspinal.step_timing)
         if s_next != s:
             discrete_state.get_mutable_vector(self._state_index).SetFromVector([float(s_next), t, phase_id + 1.0])
             # a heel strike (late -> early) opens the double-support window of the trailing leg
