@@ -178,3 +178,35 @@ def test_fused_controller_reproduces_the_block_diagram_with_the_late_swing_horiz
                               ("step_timing_min_s", 0.35, "step_timing_min_s")):
         with pytest.raises(ScenarioError, match=match):
             _scenario("fused", [(key, value)])
+
+
+@pytest.mark.parametrize("tau", [0.0, 0.4])
+def test_fused_controller_reproduces_the_block_diagram_with_the_proportional_heading_law(one_second, tau):
+    """The proportional direction-control option in both controllers, with the turn rate sensed (tau = 0) and
+    filtered (DER_tau, a state): 1 s toward 30 deg left, gains large enough that the offset saturates and the
+    damping acts; same trajectories to 1e-9, same filter state, and at t = 0 the right swing leg's hip-roll target
+    is moved by sigma * clip(K e, sat) (psi(0) = the initial heading, rate 0)."""
+    from walker.supraspinal.heading import LEFT_TURN_LATERAL, initial_heading
+
+    K, Kr, sat = 0.2, 0.5, 0.06
+    extra = [("heading_offset_rad", sat), ("heading_law", "proportional"), ("heading_gain", K),
+             ("heading_rate_gain", Kr), ("heading_rate_tau_s", tau), ("heading_target_deg", 30.0)]
+    logs, ctxs = {}, {}
+    for controller in ("block_diagram", "fused"):
+        wd, sim = W.make_simulator(_scenario(controller, extra))
+        sim.AdvanceTo(1.0)
+        ctx = sim.get_context()
+        ctxs[controller] = (wd, ctx)
+        logs[controller] = {k: lg.FindLog(ctx).data().T.copy() for k, lg in wd.loggers.items()}
+    for name in logs["block_diagram"]:
+        np.testing.assert_allclose(logs["fused"][name], logs["block_diagram"][name], rtol=0, atol=1e-9, err_msg=name)
+    wd, ctx = ctxs["block_diagram"]
+    fd, fctx = ctxs["fused"]
+    c = fd.controller.state(fd.controller.GetMyContextFromRoot(fctx))
+    if tau > 0.0:
+        x = wd.heading.GetMyContextFromRoot(ctx).get_discrete_state(0).get_value()[0]
+        assert c[F.C_HEAD] == pytest.approx(x, abs=1e-12) and c[F.C_HEAD] != initial_heading()
+    off, on = one_second["fused"][2]["target"], logs["fused"]["target"]
+    want = min(K * (np.radians(30.0) - initial_heading()), sat)  # 0.1057 saturates at 0.06
+    assert on[0, 5] - off[0, 5] == pytest.approx(LEFT_TURN_LATERAL * want, abs=1e-12)
+    np.testing.assert_array_equal(np.delete(on[0], 5), np.delete(off[0], 5))

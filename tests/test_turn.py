@@ -104,3 +104,86 @@ def test_turn_scenario_requires_the_controller_on_and_bounded_targets():
         load_scenario(T.TurnScenario, None, ["walk.heading_offset_rad=0"])
     with pytest.raises(ScenarioError, match="targets_deg"):
         load_scenario(T.TurnScenario, None, ["targets_deg=[120.0]"])
+
+
+# ------------------------------------------------------------------------ the proportional law (option)
+from walker.supraspinal.heading import YAW_RATE_SLOT, heading_rate, proportional_offset  # noqa: E402
+
+
+def test_proportional_law_in_closed_form_sign_saturation_and_damping():
+    """δ = clip(K e − K_r ψ̇, −Δ, Δ), e = wrap(ψ_d − ψ): positive = turn left (heading right of the target),
+    the turn rate toward the target lowers it, the saturation bounds it."""
+    K, Kr, sat = 0.06, 0.5, 0.03
+    r = np.radians
+    # 10 deg short of a 30-deg target, not turning: 0.06 * 0.1745 = 0.01047 rad, to the left
+    assert proportional_offset(r(20.0), 0.0, r(30.0), K, Kr, sat) == pytest.approx(0.06 * r(10.0), rel=1e-12)
+    # the same past the target: to the right
+    assert proportional_offset(r(40.0), 0.0, r(30.0), K, Kr, sat) == pytest.approx(-0.06 * r(10.0), rel=1e-12)
+    # turning left at 0.01 rad/s toward the target: 0.010472 - 0.005 = 0.005472
+    assert proportional_offset(r(20.0), 0.01, r(30.0), K, Kr, sat) == pytest.approx(0.06 * r(10.0) - 0.005, rel=1e-12)
+    # on the target but turning left at 0.02 rad/s: damping alone asks for a right turn, -0.01
+    assert proportional_offset(r(30.0), 0.02, r(30.0), K, Kr, sat) == pytest.approx(-0.01, rel=1e-12)
+    # 45 deg short: 0.0471 saturates at 0.03; 45 deg past: -0.03; a large rate saturates too
+    assert proportional_offset(0.0, 0.0, r(45.0), K, Kr, sat) == sat
+    assert proportional_offset(r(45.0), 0.0, 0.0, K, Kr, sat) == -sat
+    assert proportional_offset(r(30.0), -1.0, r(30.0), K, Kr, sat) == sat
+    # across +-180 deg the short way round: from -170 to +170 is 20 deg to the right
+    assert proportional_offset(r(-170.0), 0.0, r(170.0), K, 0.0, sat) == pytest.approx(-0.06 * r(20.0), rel=1e-9)
+    # the filtered derivative: (psi - x) / tau
+    assert heading_rate(0.3, 0.2, 1.0 / 0.5) == pytest.approx(0.2, rel=1e-12)
+
+
+def _drive_prop(block, ws_heading, ws_rate, left_stance, target, filter_state=None):
+    ctx = block.CreateDefaultContext()
+    ws = np.zeros(N_WORLD)
+    ws[HEADING_SLOT], ws[YAW_RATE_SLOT] = ws_heading, ws_rate
+    block.GetInputPort("target").FixValue(ctx, target)
+    block.GetInputPort("world_sensors").FixValue(ctx, ws)
+    block.GetInputPort("left_stance").FixValue(ctx, [1.0 if left_stance else 0.0])
+    if filter_state is not None:
+        ctx.get_mutable_discrete_state(0).SetAtIndex(0, filter_state)
+    return ctx, block.GetOutputPort("target").Eval(ctx), block.GetOutputPort("offset").Eval(ctx)[0]
+
+
+def test_proportional_block_from_its_ports_with_the_sensed_and_the_filtered_turn_rate():
+    r = np.radians
+    target = np.linspace(-1.0, 2.0, 24)
+    # tau = 0: the sensed yaw rate w_T_y; heading 10 deg, target 30 deg, turning left at 0.04 rad/s
+    b = HeadingControl(0.05, 0.0, r(30.0), law="proportional", gain=0.08, rate_gain=0.3, rate_tau=0.0)
+    assert b.num_discrete_state_groups() == 0
+    _, out, d = _drive_prop(b, r(10.0), 0.04, True, target)
+    want = 0.08 * r(20.0) - 0.3 * 0.04  # 0.02793 - 0.012 = 0.01593 rad (left)
+    assert d == pytest.approx(want, rel=1e-12)
+    assert out[HIP_ROLL_RIGHT] - target[HIP_ROLL_RIGHT] == pytest.approx(LEFT_TURN_LATERAL * want, rel=1e-12)
+    np.testing.assert_array_equal(np.delete(out, HIP_ROLL_RIGHT), np.delete(target, HIP_ROLL_RIGHT))
+    _, out, _ = _drive_prop(b, r(10.0), 0.04, False, target)  # the left leg swings: the opposite joint sign
+    assert out[HIP_ROLL_LEFT] - target[HIP_ROLL_LEFT] == pytest.approx(-LEFT_TURN_LATERAL * want, rel=1e-12)
+    # tau = 0.5 s: the rate is (psi - x)/tau of the filter state x, the sensed rate is ignored
+    b = HeadingControl(0.05, 0.0, r(30.0), law="proportional", gain=0.08, rate_gain=0.3, rate_tau=0.5, period=1e-3)
+    assert b.num_discrete_state_groups() == 1
+    assert b.CreateDefaultContext().get_discrete_state(0).get_value()[0] == pytest.approx(-0.0029568296, abs=1e-9)
+    ctx, _, d = _drive_prop(b, r(10.0), 5.0, True, target, filter_state=r(9.0))
+    rate = r(1.0) / 0.5
+    assert b.GetOutputPort("turn_rate").Eval(ctx)[0] == pytest.approx(rate, rel=1e-9)
+    assert d == pytest.approx(0.08 * r(20.0) - 0.3 * rate, rel=1e-9)
+    # one period of the filter: x' = a x + (1 - a) psi, a = exp(-h / tau)
+    a = np.exp(-1e-3 / 0.5)
+    nxt = b.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).get_value()[0]
+    assert nxt == pytest.approx(a * r(9.0) + (1 - a) * r(10.0), rel=1e-12)
+    # saturated: 50 deg short (0.08 * 0.873 = 0.070 rad), not turning
+    _, _, d = _drive_prop(b, r(-20.0), 0.0, True, target, filter_state=r(-20.0))
+    assert d == 0.05
+    with pytest.raises(ValueError, match="law"):
+        HeadingControl(0.05, 0.0, law="pid")
+    with pytest.raises(ValueError, match="rate_gain"):
+        HeadingControl(0.05, 0.0, law="proportional", gain=0.1, rate_gain=-1.0)
+
+
+def test_turn_scenario_with_the_proportional_law_needs_a_gain():
+    s = load_scenario(T.TurnScenario, None, ["walk.heading_law=proportional", "walk.heading_gain=0.05"])
+    c = T.controller_summary(s.walk)
+    assert c["heading_law"] == "proportional" and c["heading_gain"] == 0.05 and "heading_band_deg" not in c
+    with pytest.raises(ScenarioError, match="heading_gain"):
+        load_scenario(T.TurnScenario, None, ["walk.heading_law=proportional", "walk.heading_gain=0"])
+    with pytest.raises(ScenarioError, match="heading_law"):
+        load_scenario(T.TurnScenario, None, ["walk.heading_law=pid"])

@@ -746,7 +746,8 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
                  log: Sequence[LogName] = (), external_torque: bool = False, obstacle_override=None,
                  obstacles=(), heading_offset: float = 0.0, heading_band: float = 0.0,
                  heading_target: float = 0.0, late_swing_horizon: float = 0.0, step_timing_min: float = 0.0,
-                 step_timing_band: tuple[float, float] = (-0.03, 0.2)) -> WalkerDiagram:
+                 step_timing_band: tuple[float, float] = (-0.03, 0.2), heading_law: str = "band", heading_gain: float = 0.0,
+                 heading_rate_gain: float = 0.0, heading_rate_tau: float = 0.0) -> WalkerDiagram:
     """The walking model (MODEL_SPEC §1.2): free body on the ground, spinal and supraspinal layers.
 
     Signal flow in addition to :func:`build_fixed_trunk`::
@@ -794,6 +795,9 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
     extension); 0 (default) = as built, the command is 0 once the plan has expired.
     ``step_timing_min`` [s] > 0: early swing also ends after this time once the lateral XcoM is
     outside ``step_timing_band`` [m] (:mod:`walker.supraspinal.step_timing`; an extension); 0 = as built.
+    ``heading_law``: ``"band"`` (the paper's on/off law, as built) or ``"proportional"`` (saturated at
+    ``heading_offset``, gain ``heading_gain`` [rad/rad], damping ``heading_rate_gain`` [s] on the turn
+    rate, the DER of time constant ``heading_rate_tau`` [s] of the heading, or the sensed yaw rate at 0).
     """
     check_contact_solver(contact_solver)
     x0 = state_estimate_initial(state_estimate_start)
@@ -804,7 +808,9 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
     fsm = GaitStateMachine(period, STEP_DURATION if step_duration is None else step_duration, double_support,
                            step_timing_min, step_timing_band)
     balance = BalanceControl(period, params=params)
-    heading = HeadingControl(heading_offset, heading_band, heading_target) if heading_offset > 0.0 else None
+    heading = HeadingControl(heading_offset, heading_band, heading_target, law=heading_law, gain=heading_gain,
+                             rate_gain=heading_rate_gain, rate_tau=heading_rate_tau,
+                             period=period) if heading_offset > 0.0 else None
     L, body, core, pulse = _add_layers(builder, period, fixed_trunk=False, contact_solver=contact_solver, ground=ground,
                                        push=push, muscle_substeps=muscle_substeps, force_distribution=force_distribution,
                                        state_estimate_x0=x0, distribution_iterations=distribution_iterations, fsm=fsm,

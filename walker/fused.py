@@ -41,6 +41,8 @@ block (block diagram)                  state                                    
 ``planner``                            minimum-jerk plan + desired accel.       34 + 8
 ``stretch_reflex``                     LPF u, DER u, LPF l_ce, LPF v_ce         88
 ``muscles``                            A, l_ce                                  44
+``heading_control`` (option)           turn-rate filter DER_τ (proportional     1
+                                       law, unused otherwise)
 ``stance_reflexes_left/right``         delay ring buffers                       2 × (1 + 17·26)
 stateless                              joint_state, Vestibular, ContactSensor,
                                        HeadingControl (option, off by default),
@@ -93,7 +95,8 @@ from .spinal.stretch_reflex import S_SW_MAX, S_SW_MIN, StretchReflex, _reflex_fi
 from .supraspinal import minjerk
 from .supraspinal.balance import BalanceControl, _balance_step, swing_targets
 from .supraspinal.obstacle import OVERRIDE_SIZE, apply_override, check_override
-from .supraspinal.heading import HEADING_SLOT, LEFT_TURN_LATERAL, HeadingControl, apply_heading_offset, heading_offset
+from .supraspinal.heading import (HEADING_SLOT, initial_heading, LAWS as HEADING_LAWS, LEFT_TURN_LATERAL, YAW_RATE_SLOT, HeadingControl,
+                                  apply_heading_offset, heading_offset, heading_rate, proportional_offset)
 from .supraspinal.internal_model import (FL_FV_FLOOR, FORCE_DISTRIBUTION_METHODS, InverseDynamics, _MC, _base_state_into,
                                          _inverse_muscle, _scatter_joints, distribute_forces, leg_inverse_dynamics)
 from .supraspinal.planner import ACCEL_LIMIT, FREEZE_BELOW, check_horizon
@@ -118,9 +121,9 @@ def _layout(parts):
 STATE_LAYOUT, _STATE_FIXED = _layout((
     ("state_estimate", 2 * _NJ), ("trunk_rate_der", 2), ("body_sensors", N_BODY), ("world_sensors", N_WORLD),
     ("fsm", 4), ("balance", 2), ("planner", minjerk.STATE_SIZE), ("desired_acceleration", _NJ),
-    ("stretch_reflex", 4 * _NM), ("muscles", 2 * _NM),
+    ("stretch_reflex", 4 * _NM), ("muscles", 2 * _NM), ("heading_filter", 1),
 ))
-C_EST, C_DER, C_BODY, C_WORLD, C_FSM, C_BAL, C_PLAN, C_DACC, C_REFL, C_MUS = (STATE_LAYOUT[k][0] for k in STATE_LAYOUT)
+C_EST, C_DER, C_BODY, C_WORLD, C_FSM, C_BAL, C_PLAN, C_DACC, C_REFL, C_MUS, C_HEAD = (STATE_LAYOUT[k][0] for k in STATE_LAYOUT)
 C_STANCE = _STATE_FIXED  # left buffer, then right buffer (each 1 + depth · ROW_SIZE)
 
 #: the output vector: the logged signals first (logger name -> (offset, size)), then every other
@@ -149,8 +152,8 @@ _M_F, _M_FL, _M_FV, _M_VCE, _M_LCE = (W_MSIG + k * _NM for k in range(5))
 (F_H, F_A_EST, F_B_EST, F_A_DER, F_B_DER, F_CINV_DER, F_A_SEN, F_B_SEN, F_A_BAL, F_A_REFL, F_REFL_TAU, F_KL, F_KV, F_HH,
  F_DUR_EARLY, F_DUR_LATE, F_EARLY_SWING, F_DOUBLE_SUPPORT, F_FLOOR, F_GROUND, F_RADIUS, F_LIM_K, F_LIM_W,
  F_FREEZE, F_ACC_LIMIT, F_HEAD_OFFSET, F_HEAD_BAND, F_HEAD_DESIRED, F_HEAD_SIGN, F_PLAN_HORIZON, F_TIMING_MIN,
- F_TIMING_LO, F_TIMING_HI) = range(33)
-N_FC = 33
+ F_TIMING_LO, F_TIMING_HI, F_HEAD_LAW, F_HEAD_KP, F_HEAD_KD, F_HEAD_A, F_HEAD_B, F_HEAD_CINV) = range(39)
+N_FC = 39
 # int constants ``ic``
 I_NQ, I_NV, I_ITER, I_SUBSTEPS, I_CIQ, I_CIVX, I_RIQ, I_RIV = range(8)
 N_IC = 8
@@ -276,8 +279,13 @@ def fused_signals_into(w, xp, c, cf, ci):
     # balance control target (feedthrough from the FSM flags), then the heading control's offset (off at 0)
     tgt = swing_targets(c[C_BAL], c[C_BAL + 1], left, early, p)
     if fc[F_HEAD_OFFSET] > 0.0:
-        tgt = apply_heading_offset(tgt, heading_offset(c[C_WORLD + HEADING_SLOT], fc[F_HEAD_DESIRED], fc[F_HEAD_OFFSET],
-                                                       fc[F_HEAD_BAND]), left, fc[F_HEAD_SIGN])
+        psi = c[C_WORLD + HEADING_SLOT]
+        if fc[F_HEAD_LAW] > 0.5:  # proportional law; turn rate: DER_tau of the heading, or the sensed w_T_y (tau = 0)
+            rate = heading_rate(psi, c[C_HEAD], fc[F_HEAD_CINV]) if fc[F_HEAD_CINV] > 0.0 else c[C_WORLD + YAW_RATE_SLOT]
+            delta = proportional_offset(psi, rate, fc[F_HEAD_DESIRED], fc[F_HEAD_KP], fc[F_HEAD_KD], fc[F_HEAD_OFFSET])
+        else:
+            delta = heading_offset(psi, fc[F_HEAD_DESIRED], fc[F_HEAD_OFFSET], fc[F_HEAD_BAND])
+        tgt = apply_heading_offset(tgt, delta, left, fc[F_HEAD_SIGN])
     w[W_TARGET:W_TARGET + 3 * _NJ] = tgt
     # obstacle avoidance: eq. (24) targets in scheduled early swings (ObstacleTargetOverride; off = phase ids -1)
     apply_override(w[W_TARGET:W_TARGET + 3 * _NJ], c[C_FSM + 2], left, early, cf[O_OBST:O_OBST + OVERRIDE_SIZE])
@@ -407,6 +415,9 @@ def fused_update_into(cn, t, c, w, vdot_plant, cf, ci):
     cn[C_MUS:C_MUS + 2 * _NM] = _muscle_state_step(c[C_MUS:C_MUS + 2 * _NM], w[W_STIM:W_STIM + _NM],
                                                    w[_G_LMTU:_G_LMTU + _NM], w[_G_VMTU:_G_VMTU + _NM], h,
                                                    ic[I_SUBSTEPS])
+    # direction control's turn-rate filter DER_tau (proportional law with tau > 0; u = the world sensors' heading)
+    if fc[F_HEAD_OFFSET] > 0.0 and fc[F_HEAD_LAW] > 0.5 and fc[F_HEAD_CINV] > 0.0:
+        cn[C_HEAD] = fc[F_HEAD_A] * c[C_HEAD] + fc[F_HEAD_B] * c[C_WORLD + HEADING_SLOT]
 
 
 # --------------------------------------------------------------------------------------
@@ -430,7 +441,8 @@ class FusedController(LeafSystem):
                  state_estimate_x0, step_duration: float, double_support: float, distribution_iterations: int | None = None,
                  obstacle_override=None, heading_offset: float = 0.0, heading_band: float = 0.0,
                  heading_target: float = 0.0, late_swing_horizon: float = 0.0, step_timing_min: float = 0.0,
-                 step_timing_band: tuple[float, float] = (-0.03, 0.2)):
+                 step_timing_band: tuple[float, float] = (-0.03, 0.2), heading_law: str = "band", heading_gain: float = 0.0,
+                 heading_rate_gain: float = 0.0, heading_rate_tau: float = 0.0):
         super().__init__()
         if force_distribution not in FORCE_DISTRIBUTION_METHODS or FORCE_DISTRIBUTION_METHODS[force_distribution] is None:
             allowed = [k for k, v in FORCE_DISTRIBUTION_METHODS.items() if v is not None]
@@ -468,12 +480,16 @@ class FusedController(LeafSystem):
         fc[F_FLOOR], fc[F_GROUND], fc[F_RADIUS] = FL_FV_FLOOR, contact._ground, contact.radius
         fc[F_LIM_K], fc[F_LIM_W] = lim.k, lim.w_max
         fc[F_FREEZE], fc[F_ACC_LIMIT] = FREEZE_BELOW, ACCEL_LIMIT
-        heading = HeadingControl(heading_offset, heading_band, heading_target)  # checks the values
+        heading = HeadingControl(heading_offset, heading_band, heading_target, law=heading_law, gain=heading_gain,
+                                 rate_gain=heading_rate_gain, rate_tau=heading_rate_tau, period=h)  # checks the values
         fc[F_HEAD_OFFSET], fc[F_HEAD_BAND], fc[F_HEAD_DESIRED] = heading.offset, heading.band, heading.desired
         fc[F_HEAD_SIGN] = LEFT_TURN_LATERAL
         check_horizon(late_swing_horizon)
         fc[F_PLAN_HORIZON] = late_swing_horizon
         fc[F_TIMING_MIN], (fc[F_TIMING_LO], fc[F_TIMING_HI]) = fsm.timing_min, fsm.xcom_band
+        fc[F_HEAD_LAW] = float(HEADING_LAWS.index(heading.law))
+        fc[F_HEAD_KP], fc[F_HEAD_KD] = heading.gain, heading.rate_gain
+        fc[F_HEAD_A], fc[F_HEAD_B], fc[F_HEAD_CINV] = heading.filter_a, 1.0 - heading.filter_a, heading.inv_tau
         r = inv_dyn._rnea
         ic = np.zeros(N_IC, np.int64)
         ic[I_NQ], ic[I_NV] = nq, nv
@@ -520,6 +536,7 @@ class FusedController(LeafSystem):
         c[C_BAL:C_BAL + 2] = (float(mat_file("init_angle_sag")[0]), float(mat_file("init_angle_lat")[0]))
         c[C_PLAN + minjerk.I_PHASE] = -1.0
         c[C_MUS:C_MUS + 2 * _NM] = self._muscles._initial_state(mtu_lengths(initial_joint_angles()), None)
+        c[C_HEAD] = initial_heading()  # the turn-rate filter at the initial heading (HeadingControl's default state)
         return c
 
     def signals(self, plant_state, c) -> np.ndarray:
@@ -627,7 +644,9 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = body_mod.D
                        distribution_iterations: int | None = None, builder: DiagramBuilder | None = None,
                        obstacle_override=None, obstacles=(), heading_offset: float = 0.0, heading_band: float = 0.0,
                        heading_target: float = 0.0, late_swing_horizon: float = 0.0, step_timing_min: float = 0.0,
-                       step_timing_band: tuple[float, float] = (-0.03, 0.2)) -> FusedWalkerDiagram:
+                       step_timing_band: tuple[float, float] = (-0.03, 0.2), heading_law: str = "band",
+                       heading_gain: float = 0.0, heading_rate_gain: float = 0.0,
+                       heading_rate_tau: float = 0.0) -> FusedWalkerDiagram:
     """The walking model of :func:`walker.diagrams.build_walker` (same arguments, same trajectories)
     with the controller as one :class:`FusedController`.
 
@@ -644,7 +663,9 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = body_mod.D
     controller has no per-block ports: there is no ``log=`` of block outputs (use
     :func:`walker.diagrams.build_walker` for those), its logged signals are :data:`LOGGED`.
     ``obstacle_override`` and ``obstacles`` as in :func:`walker.diagrams.build_walker` (the override
-    is a constant of the compiled kernel, :func:`walker.supraspinal.obstacle.apply_override`).
+    is a constant of the compiled kernel, :func:`walker.supraspinal.obstacle.apply_override`), and so
+    are the direction control's ``heading_*`` (constants of the kernel; the proportional law's
+    turn-rate filter is the state ``heading_filter``).
     """
     check_contact_solver(contact_solver)
     x0 = state_estimate_initial(state_estimate_start)
@@ -660,7 +681,8 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = body_mod.D
         double_support=double_support, distribution_iterations=distribution_iterations,
         obstacle_override=obstacle_override, heading_offset=heading_offset, heading_band=heading_band,
         heading_target=heading_target, late_swing_horizon=late_swing_horizon, step_timing_min=step_timing_min,
-        step_timing_band=step_timing_band))
+        step_timing_band=step_timing_band, heading_law=heading_law, heading_gain=heading_gain,
+        heading_rate_gain=heading_rate_gain, heading_rate_tau=heading_rate_tau))
     builder.Connect(plant.get_state_output_port(), ctrl.plant_state_port)
     builder.Connect(plant.get_generalized_acceleration_output_port(), ctrl.generalized_acceleration_port)
     # C++ split: [logged signals, other block outputs, generalized force]; ONE logger for all the logged

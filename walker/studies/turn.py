@@ -7,7 +7,10 @@ constant offset ``walk.heading_offset_rad`` on the swing leg's hip-roll target w
 heading is outside ``walk.heading_band_deg`` of the desired heading (``walk.heading_target_deg``
 is set per run). The paper's model "approximately turns to the target orientation after about
 20 m walking", and its 15° and 30° walks turned away again at about 16 m; the aim here is to
-reach and hold.
+reach and hold. ``walk.heading_law`` chooses the law: ``band`` (the paper's on/off offset, as
+built) or ``proportional`` (an offset proportional to the heading error with damping on the turn
+rate, saturated at ``walk.heading_offset_rad``: ``walk.heading_gain``, ``walk.heading_rate_gain``,
+``walk.heading_rate_tau_s``; :mod:`walker.supraspinal.heading`).
 
 Definitions (:func:`heading_measures`)
 --------------------------------------
@@ -78,6 +81,8 @@ class TurnScenario:
             raise ScenarioError("targets_deg: give at least one desired heading")
         if self.walk.heading_offset_rad <= 0.0:
             raise ScenarioError("walk.heading_offset_rad = 0 switches the direction control off: allowed (0, 0.5]")
+        if self.walk.heading_law == "proportional" and self.walk.heading_gain <= 0.0:
+            raise ScenarioError("walk.heading_gain = 0 with walk.heading_law = proportional never turns: allowed (0, 5]")
 
 
 # ------------------------------------------------------------------------ measures
@@ -198,14 +203,34 @@ _ENTRY = ("target_deg", "reached", "time_to_reach_s", "distance_to_reach_m", "ho
           "distance_m", "path_length_m")
 
 
+def controller_summary(w: WalkScenario) -> dict:
+    """The direction control of the walking scenario ``w``: its law and the law's parameters."""
+    out = {"heading_law": w.heading_law, "heading_offset_rad": w.heading_offset_rad, "left_turn_lateral_sign": LEFT_TURN_LATERAL}
+    if w.heading_law == "proportional":
+        out.update(heading_gain=w.heading_gain, heading_rate_gain_s=w.heading_rate_gain, heading_rate_tau_s=w.heading_rate_tau_s,
+                   law="delta = clip(gain * (psi_d - psi) - rate_gain * dpsi/dt, -offset, offset), dpsi/dt the heading's "
+                       "filtered derivative s/(tau s + 1) (tau = 0: the sensed trunk yaw rate); added to the swing leg's "
+                       "lateral hip-roll target (walker/supraspinal/heading.py)")
+    else:
+        out.update(heading_band_deg=w.heading_band_deg,
+                   law="delta = offset * sgn(psi_d - psi) while |psi_d - psi| > band, else 0; added to the swing "
+                       "leg's lateral hip-roll target (walker/supraspinal/heading.py)")
+    return out
+
+
+def law_title(c: dict) -> str:
+    """A one-line description of :func:`controller_summary` ``c`` (figure titles, logs)."""
+    if c["heading_law"] == "proportional":
+        return (f"proportional: gain {c['heading_gain']:g} rad/rad, damping {c['heading_rate_gain_s']:g} s "
+                f"(rate tau {c['heading_rate_tau_s']:g} s), saturation {c['heading_offset_rad']:g} rad")
+    return f"offset {c['heading_offset_rad']:g} rad outside a ±{c['heading_band_deg']:g}° band"
+
+
 def summarize(scn: TurnScenario, runs: list) -> dict:
     return {
         "headings": [{k: r[k] for k in _ENTRY} for r in runs],
         "paper": PAPER,
-        "controller": {"heading_offset_rad": scn.walk.heading_offset_rad, "heading_band_deg": scn.walk.heading_band_deg,
-                       "left_turn_lateral_sign": LEFT_TURN_LATERAL,
-                       "law": "delta = offset * sgn(psi_d - psi) while |psi_d - psi| > band, else 0; added to the swing "
-                              "leg's lateral hip-roll target (walker/supraspinal/heading.py)"},
+        "controller": controller_summary(scn.walk),
         "definitions": {
             "heading": "trunk yaw about the vertical, positive = left (sensed euler_y, MODEL_SPEC 2.10, unfiltered)",
             "reached": f"the first stride (left heel strike to left heel strike) whose mean heading is within "
@@ -275,8 +300,7 @@ def plot_turn(path, runs: list, summary: dict):
     ax[1].set_ylabel("trunk heading [deg] (positive = left)")
     ax[1].set_title("B: heading (thin: samples, thick: stride means)", fontsize=9)
     c = summary["controller"]
-    return _save(fig, path, dpi=80, title=f"direction control: offset {c['heading_offset_rad']:g} rad outside a "
-                                           f"±{c['heading_band_deg']:g}° band (paper Fig. 8: ≈20 m to the target)")
+    return _save(fig, path, dpi=80, title=f"direction control, {law_title(c)} (paper Fig. 8: ≈20 m to the target)")
 
 
 def run_turn(scn: TurnScenario, out_dir, *, workers: int = 1, log=sys.stderr) -> dict:

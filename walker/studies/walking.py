@@ -95,9 +95,21 @@ class WalkScenario:
                                      "adults, mean ± SD, four joints) or myoassist (mean only, no hip adduction)")
     heading_offset_rad: float = field(0.0, range=(0.0, 0.5),
                                       doc="direction control (walker.supraspinal.heading, paper Fig. 8): hip-roll target "
-                                          "offset while the trunk heading is outside the band; 0 = off (as built)")
+                                          "offset while the trunk heading is outside the band (heading_law = band), the "
+                                          "offset's saturation (heading_law = proportional); 0 = off (as built)")
+    heading_law: str = field("band", choices=("band", "proportional"),
+                             doc="direction control law: band = the paper's constant offset outside the band (MODEL_SPEC "
+                                 "7.1, as built); proportional = sat(heading_gain * error - heading_rate_gain * turn rate), "
+                                 "saturated at heading_offset_rad (beyond the paper)")
     heading_band_deg: float = field(5.0, range=(0.0, 90.0),
-                                    doc="direction control: half-width of the band around heading_target_deg")
+                                    doc="direction control: half-width of the band around heading_target_deg (band law)")
+    heading_gain: float = field(0.0, range=(0.0, 5.0),
+                                doc="proportional law: hip-roll offset per heading error [rad/rad]")
+    heading_rate_gain: float = field(0.0, range=(0.0, 10.0),
+                                     doc="proportional law: damping, hip-roll offset per turn rate [rad per rad/s = s]")
+    heading_rate_tau_s: float = field(0.5, range=(0.0, 10.0),
+                                      doc="proportional law: time constant of the turn rate, the filtered derivative "
+                                          "s/(tau s + 1) of the heading; 0 = the sensed trunk yaw rate (w_T_y)")
     heading_target_deg: float = field(0.0, range=(-180.0, 180.0),
                                       doc="direction control: desired trunk heading, positive = left of the start heading")
     late_swing_horizon_s: float = field(0.0, range=(0.0, 0.3),
@@ -195,7 +207,8 @@ def build_options(scn: WalkScenario) -> dict:
                 distribution_iterations=scn.force_distribution_iterations or None, heading_offset=scn.heading_offset_rad,
                 heading_band=float(np.radians(scn.heading_band_deg)), heading_target=float(np.radians(scn.heading_target_deg)),
                 late_swing_horizon=scn.late_swing_horizon_s, step_timing_min=scn.step_timing_min_s,
-                step_timing_band=(scn.step_timing_lo_m, scn.step_timing_hi_m))
+                step_timing_band=(scn.step_timing_lo_m, scn.step_timing_hi_m), heading_law=scn.heading_law,
+                heading_gain=scn.heading_gain, heading_rate_gain=scn.heading_rate_gain, heading_rate_tau=scn.heading_rate_tau_s)
 
 
 def initial_options(scn: WalkScenario) -> dict:
