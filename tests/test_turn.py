@@ -187,3 +187,23 @@ def test_turn_scenario_with_the_proportional_law_needs_a_gain():
         load_scenario(T.TurnScenario, None, ["walk.heading_law=proportional", "walk.heading_gain=0"])
     with pytest.raises(ScenarioError, match="heading_law"):
         load_scenario(T.TurnScenario, None, ["walk.heading_law=pid"])
+
+
+def test_hold_error_is_the_mean_absolute_error_of_the_samples_after_reaching():
+    """Hand computation: 10 deg short until 4.995 s, then 2 deg past the target, except 4 deg short for 1 s
+    (10.005-11.005 s). The stride [5, 6) s is the first within 3 deg: reached at 6 s; after it 1400 samples,
+    100 of them 4 deg off and 1300 of them 2 deg off: hold error (100*4 + 1300*2)/1400 = 2.142857 deg."""
+    t = np.arange(2000) * 0.01
+    err = np.where(t < 4.995, -10.0, 2.0)
+    err[(t >= 10.005) & (t < 11.005)] = -4.0
+    target = 45.0
+    psi = np.radians(target + err)
+    xy = np.column_stack([1.3 * t, np.zeros_like(t)])
+    m = T.heading_measures(t, psi, xy, np.arange(0.0, 21.0, 1.0), target, tol_deg=3.0)
+    assert m["reached"] and m["time_to_reach_s"] == 6.0
+    assert m["distance_to_reach_m"] == pytest.approx(1.3 * 6.0, rel=1e-9)
+    assert m["hold_error_deg"] == pytest.approx((100 * 4.0 + 1300 * 2.0) / 1400, rel=1e-9)
+    # over the stride means after reaching (strides ending at 6..19 s): the one ending at 11 s averages 1 sample
+    # at +2 and 99 at -4 (-3.94), the next 1 at -4 and 99 at +2 (1.94), the other 12 are 2 deg off
+    assert m["hold_error_stride_deg"] == pytest.approx((12 * 2.0 + 3.94 + 1.94) / 14, rel=1e-9)
+    assert m["max_stride_error_after_deg"] == pytest.approx(3.94, rel=1e-9)
