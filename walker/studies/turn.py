@@ -53,13 +53,22 @@ PAPER = {"targets_deg": [0.0, 15.0, 30.0, 45.0], "duration_s": 100.0, "distance_
                  "reached their heading after about 12 m and turned away again at about 16 m; the offset's value is "
                  "not given (MODEL_SPEC §7.1)"}
 
-#: the study's direction control, chosen by the sweep in results/turn/ (README): offset [rad], band half-width [deg]
+#: the study's direction control, chosen by the sweeps in results/turn/ (README): the proportional law (the band
+#: law of the paper fell within 13-27 s toward every target), gain [rad/rad], damping [s] and its rate filter [s];
+#: offset [rad] = the proportional law's saturation and the band law's offset; band half-width [deg] (band law)
+DEFAULT_LAW = "proportional"
+DEFAULT_GAIN = 0.03
+DEFAULT_RATE_GAIN_S = 0.0
+DEFAULT_RATE_TAU_S = 0.5
 DEFAULT_OFFSET_RAD = 0.02
 DEFAULT_BAND_DEG = 3.0
 
 
 def _default_walk() -> WalkScenario:
-    return load_scenario(WalkScenario, None, [("heading_offset_rad", DEFAULT_OFFSET_RAD),
+    return load_scenario(WalkScenario, None, [("heading_law", DEFAULT_LAW), ("heading_gain", DEFAULT_GAIN),
+                                              ("heading_rate_gain", DEFAULT_RATE_GAIN_S),
+                                              ("heading_rate_tau_s", DEFAULT_RATE_TAU_S),
+                                              ("heading_offset_rad", DEFAULT_OFFSET_RAD),
                                               ("heading_band_deg", DEFAULT_BAND_DEG)])
 
 
@@ -68,7 +77,8 @@ class TurnScenario:
     """Scenario of ``walker turn`` (every field bounded; see the module docstring)."""
 
     walk: WalkScenario = field(_default_walk(),
-                               doc="the walking model with its direction control (heading_offset_rad, heading_band_deg; "
+                               doc="the walking model with its direction control (heading_law, heading_gain, "
+                                   "heading_rate_gain, heading_rate_tau_s, heading_offset_rad, heading_band_deg; "
                                    "heading_target_deg and duration_s are set per run)")
     targets_deg: list[float] = field([0.0, 15.0, 30.0, 45.0], range=(-90.0, 90.0),
                                      doc="desired trunk headings, positive = left of the start heading (paper 0, 15, 30, 45)")
