@@ -18,8 +18,16 @@ walk:
   replay_fps: 50.0
   human_reference: fukuchi2018
   heading_offset_rad: 0.02
+  heading_law: proportional
   heading_band_deg: 3.0
+  heading_gain: 0.03
+  heading_rate_gain: 0.0
+  heading_rate_tau_s: 0.5
   heading_target_deg: 0.0
+  late_swing_horizon_s: 0.0
+  step_timing_min_s: 0.0
+  step_timing_lo_m: -0.03
+  step_timing_hi_m: 0.2
   params:
     S0_HFL: 0.000466988281946
     S0_GLU: 0.00466883690863
@@ -75,6 +83,6 @@ walk:
     swh_late: -0.2596177729373992
     swk_late: 3.0622825905466313
 targets_deg: [0.0, 15.0, 30.0, 45.0]
-duration_s: 40.0
+duration_s: 100.0
 reach_tol_deg: 3.0
 sample_s: 0.01
