@@ -36,6 +36,13 @@ def muscle_paths(runs):
             "as_built": rp.muscle_path(r, iterations=6, exclude=ex, udot_start="u0", t_end=1.2),
             "other_gas": rp.muscle_path(r, iterations=15, exclude=other, udot_start="u0", t_end=1.2),
         }
+        # the continuous model's holds (authors_fixed): stretch-reflex filters in first-order hold, the muscles'
+        # stimulation held at its mid-period value
+        out[name]["continuous"] = rp.muscle_path(r, iterations=15, exclude=ex, udot_start="u0", t_end=1.2, reflex_hold="foh",
+                                                 activation_hold="midpoint")
+    r = runs["out_rnd_m30"]
+    for key, kw in (("reflex_foh_only", {"reflex_hold": "foh"}), ("activation_midpoint_only", {"activation_hold": "midpoint"})):
+        out["out_rnd_m30"][key] = rp.muscle_path(r, iterations=15, exclude=EXCLUDE["out_rnd_m30"], udot_start="u0", t_end=1.2, **kw)
     out["out1_muscle"]["spike"] = rp.muscle_path(runs["out1_muscle"], iterations=15, udot_start="zero", t_end=0.3)
     return out
 
@@ -100,6 +107,34 @@ def test_muscle_path_with_15_applications_realises_the_recorded_torques(muscle_p
     assert np.all(err < TORQUE_BOUNDS[name]), err
 
 
+#: measured (0.2-1.2 s) with the continuous holds: out1 0.36/0.30/1.05/21.9 %, out_muscle_b 0.36/0.87/0.51/7.8 %,
+#: out_rnd_m40 0.34/1.69/0.62/1.22 %, out_rnd_m30 0.43/0.39/0.62/0.80 %; with the zero-order holds (above)
+#: 0.60/0.43/1.50/21.9, 0.52/1.09/1.25/13.0, 0.60/1.47/1.02/1.66, 0.95/0.81/1.40/1.66 %
+CONTINUOUS_BOUNDS = {"out1_muscle": [0.007, 0.006, 0.02, 0.3], "out_muscle_b": [0.007, 0.015, 0.01, 0.12],
+                     "out_rnd_m40": [0.007, 0.03, 0.012, 0.025], "out_rnd_m30": [0.008, 0.008, 0.012, 0.016]}
+
+
+@pytest.mark.parametrize("name", RUNS)
+def test_continuous_holds_realise_the_recorded_torques_better(muscle_paths, name):
+    """Their model is continuous: the stretch reflex's filters follow the continuous ones (first-order hold)
+    and the activation integrates a stimulation that moves within the period (held at its mid-period value).
+    Hip pitch and knee torque errors fall by 30-60 % (ratios measured 0.41-0.70)."""
+    zoh = muscle_paths[name]["authors"].relative_error(0.2)
+    cont = muscle_paths[name]["continuous"].relative_error(0.2)
+    assert np.all(cont < CONTINUOUS_BOUNDS[name]), cont
+    assert cont[0] < 0.8 * zoh[0] and cont[2] < 0.8 * zoh[2], (cont, zoh)
+
+
+def test_the_two_zero_order_holds_cancel_each_other_in_part(muscle_paths):
+    """Either continuous hold alone makes the out_rnd_m30 hip torque worse than both zero-order holds
+    (measured 1.39 and 1.52 % against 0.95 %; both: 0.43 %): the reflex's zero-order hold adds a lead
+    (its DER(l_ce) is 1.21 v_ce) that partly offsets the activation's lag of h/2."""
+    p = muscle_paths["out_rnd_m30"]
+    zoh = p["authors"].relative_error(0.2)[0]
+    for key in ("reflex_foh_only", "activation_midpoint_only"):
+        assert p[key].relative_error(0.2)[0] > 1.2 * zoh, (key, p[key].relative_error(0.2), zoh)
+
+
 @pytest.mark.parametrize("name", RUNS)
 def test_as_built_6_applications_miss_the_recorded_hip_roll_torque(muscle_paths, name):
     err6 = muscle_paths[name]["as_built"].relative_error(0.2)
@@ -134,20 +169,27 @@ def test_replay_rejects_unknown_runs_and_options(runs):
         rp.muscle_path(runs["out1_muscle"], exclude=("GASTRO",), t_end=0.01)
 
 
+#: the four holds of authors_fixed set back to the as-built zero-order holds
+ZERO_ORDER_HOLDS = {"reflex_hold": "zoh", "state_estimate_hold": "zoh", "torque_hold": "start", "activation_hold": "start"}
+
+
 @pytest.fixture(scope="module")
 def m30_closed_loop():
-    """The first 20 movements of out_rnd_m30 (0.3 s each) in closed loop, authors' setting, with the
-    planner's command implicit (the setting) and explicit (as built), and their run's end postures."""
+    """The first 20 movements of out_rnd_m30 (0.3 s each) in closed loop: the authors' setting (implicit
+    planner, continuous holds), with the zero-order holds, and with the zero-order holds and the explicit
+    planner (as built); their run's end postures. RMS end errors per joint [rad]."""
     scn = R.ReachScenario(study="random", model="authors_fixed")
     scn.random.movements_per_time = 20
     mv = R.random_movements(scn, 0.3, 0)
     ends = [round((i + 1) * 300) for i in range(20)]  # 1-ms samples at the movement ends
     out = {}
-    for pi in ("implicit", "explicit"):
-        scn.planner_integration = pi
-        res = R.simulate(scn, mv)
+    for key, over in (("implicit", {}), ("zoh", ZERO_ORDER_HOLDS),
+                      ("explicit_zoh", {"planner_integration": "explicit", **ZERO_ORDER_HOLDS})):
+        s = R.ReachScenario(study="random", model="authors_fixed", **over)
+        s.random.movements_per_time = 20
+        res = R.simulate(s, mv)
         assert res["status"] == "completed", res["reason"]
-        out[pi] = res["joint_state"][ends, :4] - mv.targets
+        out[key] = res["joint_state"][ends, :4] - mv.targets
     t, q = R._uniform(R.authors_runs()["out_rnd_m30"])
     out["theirs"] = q[ends] - mv.targets
     return {k: np.sqrt(np.mean(v**2, axis=0)) for k, v in out.items()}
@@ -156,8 +198,20 @@ def m30_closed_loop():
 def test_explicit_planner_latency_doubles_the_end_errors_of_fast_movements(m30_closed_loop):
     """Closed loop against out_rnd_m30: with the as-built one-period planner latency the re-planning loop
     rings in the last 60 ms of a 0.3-s movement. Measured RMS end errors (hip pitch, knee) over 20
-    movements: theirs 0.63 / 1.21 mrad, explicit 1.06 / 2.85, implicit 0.86 / 1.71."""
-    e = m30_closed_loop
+    movements, both with the zero-order holds: theirs 0.63 / 1.21 mrad, explicit 1.06 / 2.85, implicit
+    0.86 / 1.71 (with the continuous holds: explicit 0.88 / 1.86, implicit 0.73 / 1.28)."""
+    e = dict(m30_closed_loop)
+    e["explicit"], e["implicit"] = e["explicit_zoh"], e["zoh"]
     assert e["explicit"][2] > 2.0 * e["theirs"][2], e
     assert e["implicit"][2] < 1.6 * e["theirs"][2] and e["implicit"][2] < 0.75 * e["explicit"][2], e
     assert e["implicit"][0] < 1.6 * e["theirs"][0] and e["implicit"][0] < 0.9 * e["explicit"][0], e
+
+
+def test_zero_order_holds_leave_the_fast_movements_end_errors_40_percent_above_theirs(m30_closed_loop):
+    """Closed loop against out_rnd_m30 (first 20 movements, 0.3 s): with the four holds of a continuous
+    model (reflex and state-estimate filters in first-order hold, mid-period stimulation and muscle force)
+    the knee ends within 6 % of their RMS end error, with the as-built zero-order holds 41 % above it.
+    Measured (hip pitch / knee, mrad): theirs 0.63 / 1.21, continuous holds 0.73 / 1.28, zero-order 0.86 / 1.71."""
+    e = m30_closed_loop
+    assert e["implicit"][2] < 1.2 * e["theirs"][2] and e["zoh"][2] > 1.3 * e["theirs"][2], e
+    assert e["implicit"][2] < 0.85 * e["zoh"][2] and e["implicit"][0] < 0.92 * e["zoh"][0], e

@@ -438,7 +438,14 @@ def test_muscle_bank_block_outputs_and_update():
         "force": F, "fiber_length": l_ce, "fiber_velocity": v_ce,
         "force_length": f_l, "force_velocity": f_v, "activation": A,
     }  # fmt: skip
-    assert [bank.get_output_port(i).get_name() for i in range(bank.num_output_ports())] == list(expected) + ["signals"]
+    assert [bank.get_output_port(i).get_name() for i in range(bank.num_output_ports())] == list(expected) + [
+        "signals", "force_midpoint"]
+    # the mid-period force of the fixed trunk's torque_hold: F + h/2·dF/dt, read from mtu_velocity too
+    np.testing.assert_allclose(bank.GetOutputPort("force_midpoint").Eval(ctx), m.force_midpoint(l_ce, l_mtu, v_mtu, v_ce, 1e-3),
+                               rtol=1e-12)
+    ft = feedthrough_table(bank)
+    assert ft[("mtu_velocity", "force_midpoint")] and not ft[("mtu_velocity", "force")]
+    assert not ft[("stimulation", "force_midpoint")]  # no algebraic loop through the plant's acceleration
     for name, value in expected.items():
         np.testing.assert_array_equal(bank.GetOutputPort(name).Eval(ctx), value, err_msg=name)
     np.testing.assert_array_equal(bank.GetOutputPort("signals").Eval(ctx),

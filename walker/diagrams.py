@@ -43,7 +43,8 @@ from .body.obstacles import ObstacleContactMonitor, add_obstacle_monitor
 from .body.perturbation import PushPulse
 from .model.params import N_JOINTS, N_MUSCLES, initial_joint_angles, mat_file, raw
 from .muscles.equilibrium import equilibrium_muscle_state
-from .muscles.mtu import SIGNALS, MuscleBank, MuscleTorques, MusculoskeletalGeometry, moment_arm_matrix, mtu_lengths
+from .muscles.mtu import (SIGNALS, MuscleBank, MuscleTorques, MusculoskeletalGeometry, StimulationMidpoint, moment_arm_matrix,
+                          mtu_lengths)
 from .sensors.contact import ContactSensor
 from .sensors.filters import filtered_derivative, low_pass_filter
 from .sensors.layout import N_BODY
@@ -135,12 +136,19 @@ class FixedTrunkDiagram:
         elif muscle_start != "slack":
             raise ValueError(f"muscle_start must be 'slack' or 'equilibrium', got {muscle_start!r}")
         sc = self.state_estimate.GetMyMutableContextFromRoot(context)
-        sc.SetDiscreteState(np.concatenate([q0, qd0]))
+        x0 = np.concatenate([q0, qd0])
+        if self.state_estimate.D().any():  # first-order hold: state = output − c·input, settled at the input
+            x0 = x0 - self.state_estimate.D() @ x0
+        sc.SetDiscreteState(x0)
         l_ce0 = self.muscles.GetOutputPort("fiber_length").Eval(mc)
         v_ce0 = self.muscles.GetOutputPort("fiber_velocity").Eval(mc)
         u0 = self.inverse_muscle.GetOutputPort("descending_command").Eval(self.inverse_muscle.GetMyContextFromRoot(context))
         self.reflex.set_initial_state(self.reflex.GetMyMutableContextFromRoot(context), u0, l_ce0, v_ce0,
                                       reflex_udot_state0(udot_start, u0))
+        if "stimulation_midpoint" in [s.get_name() for s in self.layers["muscles"].GetSystems()]:
+            held = self.layers["muscles"].GetSubsystemByName("stimulation_midpoint")
+            S0 = self.reflex.GetOutputPort("stimulation").Eval(self.reflex.GetMyContextFromRoot(context))
+            held.set_initial_state(held.GetMyMutableContextFromRoot(context), S0)
         if self.torque_lead is not None:  # the lead's derivative filter starts settled at τ̃(0)
             tau0 = self.inverse_dynamics.GetOutputPort("joint_torque").Eval(self.inverse_dynamics.GetMyContextFromRoot(context))
             self.torque_lead.GetMyMutableContextFromRoot(context).SetDiscreteState(tau0)
@@ -256,7 +264,8 @@ def _body_layer(period: float, *, fixed_trunk: bool, trunk_height: float = 1.5, 
     return _build_layer(b, "body", log), body, joints, qdd, pulse
 
 
-def _muscle_layer(period: float, muscle_substeps, log: Sequence[str] = ()):
+def _muscle_layer(period: float, muscle_substeps, log: Sequence[str] = (), torque_hold: str = "start",
+                  activation_hold: str = "start"):
     """Muscles (MODEL_SPEC §3): geometry, the 22 MTUs and their joint torques.
 
     Inputs ``joint_state`` (16), ``stimulation`` (22); outputs ``joint_torque`` (8), ``mtu_length``,
@@ -271,7 +280,14 @@ def _muscle_layer(period: float, muscle_substeps, log: Sequence[str] = ()):
     sig = {name: split_geo.get_output_port(i) for i, name in enumerate(("mtu_length", "mtu_velocity", "moment_arms"))}
     kwargs = {} if muscle_substeps is None else {"substeps": muscle_substeps}
     muscles = b.AddNamedSystem("muscles", MuscleBank(period=period, **kwargs))
-    b.ExportInput(muscles.GetInputPort("stimulation"), "stimulation")
+    if activation_hold == "midpoint":  # the stimulation extrapolated to the middle of the period it is held
+        held = b.AddNamedSystem("stimulation_midpoint", StimulationMidpoint(period))
+        b.ExportInput(held.get_input_port(), "stimulation")
+        b.Connect(held.get_output_port(), muscles.GetInputPort("stimulation"))
+    elif activation_hold == "start":
+        b.ExportInput(muscles.GetInputPort("stimulation"), "stimulation")
+    else:
+        raise ValueError(f"activation_hold must be 'start' or 'midpoint', got {activation_hold!r}")
     b.Connect(sig["mtu_length"], muscles.GetInputPort("mtu_length"))
     b.Connect(sig["mtu_velocity"], muscles.GetInputPort("mtu_velocity"))
     split_mus = b.AddNamedSystem("muscle_signals", Demultiplexer(len(SIGNALS) * N_MUSCLES, N_MUSCLES))
@@ -279,7 +295,12 @@ def _muscle_layer(period: float, muscle_substeps, log: Sequence[str] = ()):
     sig.update({name: split_mus.get_output_port(i) for i, name in enumerate(SIGNALS)})
     torques = b.AddNamedSystem("muscle_torques", MuscleTorques())
     b.Connect(sig["moment_arms"], torques.GetInputPort("moment_arms"))
-    b.Connect(sig["force"], torques.GetInputPort("force"))
+    if torque_hold == "midpoint":  # F(t_k + h/2) to first order (walker.muscles.mtu.force_midpoint)
+        b.Connect(muscles.GetOutputPort("force_midpoint"), torques.GetInputPort("force"))
+    elif torque_hold == "start":
+        b.Connect(sig["force"], torques.GetInputPort("force"))
+    else:
+        raise ValueError(f"torque_hold must be 'start' or 'midpoint', got {torque_hold!r}")
     b.ExportOutput(torques.GetOutputPort("joint_torque"), "joint_torque")
     for name, port in sig.items():
         b.ExportOutput(port, name)
@@ -288,7 +309,7 @@ def _muscle_layer(period: float, muscle_substeps, log: Sequence[str] = ()):
 
 
 def _sensor_layer(body, period: float, *, state_estimate_tau: float, state_estimate_x0=None, trunk_height: float = 1.5,
-                  log: Sequence[str] = ()):
+                  state_estimate_hold: str = "zoh", log: Sequence[str] = ()):
     """Sensors (MODEL_SPEC §1.3, §2.7, §2.10): the internal model's delayed joint state and, for the
     walking body, the vestibular system and the foot-contact flags; a welded trunk's pose is known.
 
@@ -298,7 +319,8 @@ def _sensor_layer(body, period: float, *, state_estimate_tau: float, state_estim
     """
     b = DiagramBuilder()
     estimate = b.AddNamedSystem("state_estimate",
-                                low_pass_filter(state_estimate_tau, 2 * N_JOINTS, period, state_estimate_x0))
+                                low_pass_filter(state_estimate_tau, 2 * N_JOINTS, period, state_estimate_x0,
+                                                hold=state_estimate_hold))
     b.ExportInput(estimate.get_input_port(), "joint_state")
     b.ExportOutput(estimate.get_output_port(), "joint_state_estimate")
     if body.fixed_trunk:
@@ -425,7 +447,7 @@ def _supraspinal_layer(period: float, *, force_distribution: str, distribution_i
     return _build_layer(b, "supraspinal", log), planner, inv_dyn, dist, inv_mus, lead
 
 
-def _spinal_layer(period: float, *, walking: bool, params=None, log: Sequence[str] = ()):
+def _spinal_layer(period: float, *, walking: bool, params=None, reflex_hold: str = "zoh", log: Sequence[str] = ()):
     """Spinal layer (MODEL_SPEC §4–5): the swing stretch reflex and (walking) both legs' delayed
     stance reflexes and the leg selector.
 
@@ -435,7 +457,7 @@ def _spinal_layer(period: float, *, walking: bool, params=None, log: Sequence[st
     Returns the layer and its stretch reflex.
     """
     b = DiagramBuilder()
-    reflex = b.AddNamedSystem("stretch_reflex", StretchReflex(period=period))
+    reflex = b.AddNamedSystem("stretch_reflex", StretchReflex(period=period, hold=reflex_hold))
     b.ExportInput(reflex.GetInputPort("descending_command"), "descending_command")
     b.ExportInput(reflex.GetInputPort("fiber_velocity"), "fiber_velocity")
     b.ExportOutput(reflex.GetOutputPort("stimulation"), "swing_stimulation")
@@ -471,7 +493,9 @@ def _add_layers(builder, period, *, fixed_trunk: bool, trunk_height: float = 1.5
                 state_estimate_tau=STATE_ESTIMATE_TAU, state_estimate_x0=None, distribution_iterations=None,
                 distribution_exclude=(), limit_aware=False, torque_lead=0.0, schedule=None, fsm=None, balance=None,
                 params=None, external_torque: bool = False, planner_integration: str = "explicit",
-                log: Sequence[LogName] = (), obstacle_override=None, obstacles=(), heading=None, plan_horizon: float = 0.0):
+                log: Sequence[LogName] = (), obstacle_override=None, obstacles=(), heading=None, plan_horizon: float = 0.0,
+                state_estimate_hold: str = "zoh", reflex_hold: str = "zoh", torque_hold: str = "start",
+                activation_hold: str = "start"):
     """One sub-diagram per layer (:data:`LAYERS`) in ``builder``, wired through their named ports.
 
     Returns the layers (name -> sub-diagram), the :class:`walker.body.plant.Body`, the leaf
@@ -482,15 +506,16 @@ def _add_layers(builder, period, *, fixed_trunk: bool, trunk_height: float = 1.5
     body_d, body, joints, qdd, pulse = _body_layer(period, fixed_trunk=fixed_trunk, trunk_height=trunk_height,
                                                    contact_solver=contact_solver, ground=ground, push=push,
                                                    external_torque=external_torque, log=log, obstacles=obstacles)
-    mus_d, geometry, muscles, torques = _muscle_layer(period, muscle_substeps, log)
+    mus_d, geometry, muscles, torques = _muscle_layer(period, muscle_substeps, log, torque_hold=torque_hold,
+                                                      activation_hold=activation_hold)
     sen_d, estimate = _sensor_layer(body, period, state_estimate_tau=state_estimate_tau, state_estimate_x0=state_estimate_x0,
-                                    trunk_height=trunk_height, log=log)
+                                    trunk_height=trunk_height, state_estimate_hold=state_estimate_hold, log=log)
     sup_d, planner, inv_dyn, dist, inv_mus, lead = _supraspinal_layer(
         period, force_distribution=force_distribution, distribution_iterations=distribution_iterations,
         distribution_exclude=distribution_exclude, limit_aware=limit_aware, torque_lead=torque_lead, schedule=schedule,
         fsm=fsm, balance=balance, planner_integration=planner_integration, log=log, obstacle_override=obstacle_override,
         heading=heading, plan_horizon=plan_horizon)
-    spi_d, reflex = _spinal_layer(period, walking=not fixed_trunk, params=params, log=log)
+    spi_d, reflex = _spinal_layer(period, walking=not fixed_trunk, params=params, reflex_hold=reflex_hold, log=log)
     L = {}
     for name, d in zip(LAYERS, (sen_d, sup_d, spi_d, mus_d, body_d)):
         d.set_name(name)
@@ -598,7 +623,9 @@ def build_fixed_trunk(schedule, *, period: float = 1e-3, trunk_height: float = 1
                       state_estimate_tau: float = STATE_ESTIMATE_TAU, distribution_iterations: int | None = None,
                       distribution_exclude=(), limit_aware: bool = False, torque_lead=0.0,
                       builder: DiagramBuilder | None = None, log: Sequence[LogName] = (),
-                      external_torque: bool = False, planner_integration: str = "explicit") -> FixedTrunkDiagram:
+                      external_torque: bool = False, planner_integration: str = "explicit",
+                      state_estimate_hold: str = "zoh", reflex_hold: str = "zoh",
+                      torque_hold: str = "start", activation_hold: str = "start") -> FixedTrunkDiagram:
     """Fixed-trunk diagram driven by ``schedule``, a system with outputs ``target`` (24),
     ``phase`` (2) and ``swing_mask`` (8) (see :class:`walker.supraspinal.schedule.MovementSchedule`).
 
@@ -613,6 +640,13 @@ def build_fixed_trunk(schedule, *, period: float = 1e-3, trunk_height: float = 1
     or one T per joint). ``planner_integration``: ``"explicit"`` (as built: the desired
     acceleration is the planner's state, one period behind the measured state) or ``"implicit"``
     (the integrator after this period's update, :class:`MinimumJerkPlanner`).
+    ``state_estimate_hold``, ``reflex_hold``: ``"zoh"`` (as built) or ``"foh"``, the discretisation of the
+    state estimate's and the stretch reflex's first-order filters (:func:`walker.sensors.filters.foh_coefficient`:
+    the first-order hold follows the continuous filter, the zero-order hold lags it by h/2).
+    ``activation_hold="midpoint"``: the muscles integrate the stimulation extrapolated to the middle of
+    the period (:class:`walker.muscles.mtu.StimulationMidpoint`); ``torque_hold="midpoint"``: the plant
+    holds the mid-period muscle force F + h/2·dF/dt (:func:`walker.muscles.mtu.force_midpoint`); as
+    built ``"start"`` both (the values at the period's start).
 
     ``builder``: add the layers into this caller's ``DiagramBuilder`` instead of building a diagram
     (``diagram`` is then None; the caller connects ``inputs`` and builds). ``log``: further outputs to
@@ -626,7 +660,9 @@ def build_fixed_trunk(schedule, *, period: float = 1e-3, trunk_height: float = 1
                                    force_distribution=force_distribution, state_estimate_tau=state_estimate_tau,
                                    distribution_iterations=distribution_iterations, distribution_exclude=distribution_exclude,
                                    limit_aware=limit_aware, torque_lead=torque_lead, schedule=schedule,
-                                   external_torque=external_torque, planner_integration=planner_integration, log=log)
+                                   external_torque=external_torque, planner_integration=planner_integration, log=log,
+                                   state_estimate_hold=state_estimate_hold, reflex_hold=reflex_hold, torque_hold=torque_hold,
+                                   activation_hold=activation_hold)
     loggers = _log(builder, {
         "joint_state": L["body"].GetOutputPort("joint_state"),
         "desired_acceleration": L["supraspinal"].GetOutputPort("desired_acceleration"),

@@ -705,6 +705,16 @@ class MuscleBank(LeafSystem):
             prerequisites_of_calc={self.xd_ticket(), self.input_port_ticket(self._mtu_length.get_index())},
         )
 
+        self._force_midpoint = self.DeclareVectorOutputPort(
+            "force_midpoint", N_MUSCLES, self._CalcForceMidpoint,
+            prerequisites_of_calc={self._outputs.ticket(), self.input_port_ticket(self._mtu_velocity.get_index())},
+        )
+
+    def _CalcForceMidpoint(self, context, output):
+        x = context.get_discrete_state(self._state_index).get_value()
+        output.SetFromVector(force_midpoint(x[N_MUSCLES:], self._mtu_length.Eval(context), self._mtu_velocity.Eval(context),
+                                            self._outputs.Eval(context)[3], self._period))
+
     def _CalcSignals(self, context, output):
         output.SetFromVector(_bank_signals(context.get_discrete_state(self._state_index).get_value(),
                                            self._mtu_length.Eval(context)))
@@ -776,6 +786,73 @@ class MuscleBank(LeafSystem):
 
     def _CalcActivation(self, context, output):
         output.SetFromVector(context.get_discrete_state(self._state_index).value()[:N_MUSCLES])
+
+
+def force_midpoint(l_ce, l_mtu, v_mtu, v_ce, period):
+    r"""The MTU force half a period ahead, to first order: the mean over the coming period of the
+    continuous force, which a zero-order hold of :math:`F(t_k)` lags by h/2.
+
+    .. math:: F(t_k + h/2) \approx F + \tfrac{h}{2}\,\dot F,\qquad
+              \dot F = F_{max}\,\frac{d f_{se}}{d l_{se}}\,(v_{mtu} - v_{ce})
+              = F_{max}\,\frac{2\,\varepsilon}{\varepsilon_{ref}^2\, l_{slack}}\,(v_{mtu} - v_{ce})
+              \quad (\varepsilon = l_{se}/l_{slack} - 1 > 0)
+
+    (the state's own derivative; it needs no stimulation, so no algebraic loop through the plant).
+    """
+    strain = (np.asarray(l_mtu) - np.asarray(l_ce)) / L_SLACK - 1.0
+    e = np.maximum(strain, 0.0) / EPS_REF
+    F = F_MAX * e * e
+    dF = F_MAX * 2.0 * e / (EPS_REF * L_SLACK) * (np.asarray(v_mtu) - np.asarray(v_ce))
+    return np.maximum(F + 0.5 * period * dF, 0.0)
+
+
+def activation_midpoint_weight(period: float, tau: float = None) -> float:
+    """Weight ``m`` of :class:`StimulationMidpoint`: ``c/(1 − a)`` of the first-order hold of the
+    activation ODE (τ_A = 10 ms: 0.508 at h = 1 ms, → 1/2 as h → 0)."""
+    tau = TAU_ACT if tau is None else tau
+    a = np.exp(-period / tau)
+    return (1.0 - (tau / period) * (1.0 - a)) / (1.0 - a)
+
+
+class StimulationMidpoint(LeafSystem):
+    r"""The stimulation the muscles hold over the coming period, extrapolated to its middle
+    (not in the walking model; ``activation_hold: midpoint`` of the fixed trunk).
+
+    The muscle bank integrates :math:`\dot A = (S - A)/\tau_A` exactly for S *held* over the
+    period at its sampled value, which lags a continuous S(t) by h/2. For S moving linearly the
+    exact first-order-hold step is :math:`A_{k+1} = a A_k + (1-a) S_k + c (S_{k+1} - S_k)`;
+    with the slope taken from the last period (S_{k+1} is not known yet) this is the held value
+
+    .. math:: S_{held} = \mathrm{clip}\big(S_k + m\,(S_k - S_{k-1}),\; 0.001,\; 1\big),
+              \qquad m = \frac{c}{1-a} \approx \tfrac12
+
+    Input ``stimulation`` (22), output ``stimulation`` (22, direct feedthrough); discrete
+    state S_{k-1} (22), set to S(0) by :meth:`set_initial_state`.
+    """
+
+    def __init__(self, period: float = 1e-3, s_min: float = 0.001, s_max: float = 1.0):
+        super().__init__()
+        self.period = float(period)
+        self.weight = activation_midpoint_weight(self.period)
+        self._lo, self._hi = float(s_min), float(s_max)
+        self._in = self.DeclareVectorInputPort("stimulation", N_MUSCLES)
+        self._state = self.DeclareDiscreteState(N_MUSCLES)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._DoUpdate)
+        self.DeclareVectorOutputPort("stimulation", N_MUSCLES, self._CalcOutput,
+                                     prerequisites_of_calc={self.xd_ticket(), self._in.ticket()})
+
+    def set_initial_state(self, context, S0) -> None:
+        context.SetDiscreteState(self._state, np.broadcast_to(np.asarray(S0, float), (N_MUSCLES,)).copy())
+
+    def held(self, S, S_prev) -> np.ndarray:
+        S = np.asarray(S, float)
+        return np.clip(S + self.weight * (S - np.asarray(S_prev, float)), self._lo, self._hi)
+
+    def _CalcOutput(self, context, output):
+        output.SetFromVector(self.held(self._in.Eval(context), context.get_discrete_state(self._state).get_value()))
+
+    def _DoUpdate(self, context, discrete_state):
+        discrete_state.get_mutable_vector(self._state).SetFromVector(self._in.Eval(context))
 
 
 class MuscleTorques(LeafSystem):

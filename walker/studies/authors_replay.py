@@ -32,9 +32,9 @@ from pydrake.systems.framework import DiagramBuilder
 from ..body.plant import R_WM, add_body, joint_limit_torque, make_controller_plant
 from ..diagrams import STATE_ESTIMATE_TAU
 from ..model.params import DATA_DIR, N_JOINTS, N_JOINTS_LEG, N_MUSCLES, muscle_constants
-from ..muscles.mtu import _muscle_state_step, geometry_outputs, mtu_lengths, muscle_outputs
+from ..muscles.mtu import StimulationMidpoint, _muscle_state_step, geometry_outputs, mtu_lengths, muscle_outputs
 from ..sensors.filters import lowpass_coefficient
-from ..spinal.stretch_reflex import REFLEX_FILTER_TAU, StretchReflex, _reflex_filter_step
+from ..spinal.stretch_reflex import StretchReflex
 from ..supraspinal import minjerk
 from ..supraspinal.internal_model import InverseDynamics, distribute_forces, excluded_columns, inverse_muscle
 
@@ -201,7 +201,8 @@ class MusclePathReplay:
 
 
 def muscle_path(run: RecordedRun, *, iterations: int = 6, exclude=(), udot_start: str = "zero", period: float = 1e-3,
-                state_estimate_tau: float | None = None, t_end: float | None = None) -> MusclePathReplay:
+                state_estimate_tau: float | None = None, t_end: float | None = None,
+                reflex_hold: str = "zoh", activation_hold: str = "start") -> MusclePathReplay:
     """Our muscle path driven open loop by a recorded run, at ``period``.
 
     The recorded left-leg (q, q̇) and desired accelerations (resampled) drive, exactly as the
@@ -210,8 +211,14 @@ def muscle_path(run: RecordedRun, *, iterations: int = 6, exclude=(), udot_start
     ``exclude`` left out) → :func:`inverse_muscle` (with our muscles' f_l, f_v, l_ce) →
     :class:`StretchReflex` (u̇ filter started at zero state, or at u(0) for ``udot_start="u0"``)
     → :class:`MuscleBank`, whose l_mtu, v_mtu follow the recorded kinematics. The right leg is
-    held at its first recorded posture at rest. Returns the torques per sample.
+    held at its first recorded posture at rest. ``reflex_hold="foh"``: the reflex's filters in
+    first-order hold (:class:`StretchReflex`); ``activation_hold="midpoint"``: the muscles integrate
+    the stimulation held at its mid-period value (:class:`walker.muscles.mtu.StimulationMidpoint`) —
+    two of the holds of ``model: authors_fixed`` (the state estimate stays in zero-order hold here; the
+    plant's ``torque_hold`` is not in an open loop). Returns the torques per sample.
     """
+    if activation_hold not in ("start", "midpoint"):
+        raise ValueError(f"activation_hold must be 'start' or 'midpoint', got {activation_hold!r}")
     if udot_start not in ("zero", "u0"):
         raise ValueError(f"udot_start must be 'zero' or 'u0', got {udot_start!r}")
     t_stop = run.t[-1] if t_end is None else min(t_end, run.t[-1])
@@ -227,9 +234,8 @@ def muscle_path(run: RecordedRun, *, iterations: int = 6, exclude=(), udot_start
     plant, ctrl = make_controller_plant()
     inv_dyn = InverseDynamics(plant, ctrl.q_joint_index, ctrl.v_joint_index, ctrl.trunk, R_WM)
     base12 = np.array([0.0, 1.5, 0.0] + [0.0] * 9)
-    reflex = StretchReflex(period=period)
+    reflex = StretchReflex(period=period, hold=reflex_hold)
     a_est = lowpass_coefficient(STATE_ESTIMATE_TAU if state_estimate_tau is None else state_estimate_tau, period)
-    a_ref = lowpass_coefficient(REFLEX_FILTER_TAU, period)
     keep = excluded_columns(exclude)
 
     mc = muscle_constants()
@@ -237,6 +243,8 @@ def muscle_path(run: RecordedRun, *, iterations: int = 6, exclude=(), udot_start
     x_mus = np.concatenate([np.full(n, mc.pre_A), mtu_lengths(q8[0]) - mc.l_slack])
     est = np.concatenate([q8[0], qd8[0]])
     x_ref = None
+    S_prev = None
+    midpoint = StimulationMidpoint(period)
     out_des, out_dist, out_mus = (np.empty((len(tu), N_JOINTS)) for _ in range(3))
     for k in range(len(tu)):
         js = np.concatenate([q8[k], qd8[k]])
@@ -250,9 +258,14 @@ def muscle_path(run: RecordedRun, *, iterations: int = 6, exclude=(), udot_start
         _, u = inverse_muscle(F_des, f_l, f_v, l_ce)
         if x_ref is None:  # t = 0: the filters start at their inputs (the u̇ filter per udot_start)
             x_ref = np.concatenate([u, u if udot_start == "u0" else np.zeros(n), l_ce, v_ce])
-        S = reflex.stimulation(x_ref, u)
+            x_ref = x_ref - reflex._c * np.concatenate([u, u, l_ce, v_ce])
+        S = reflex.stimulation(x_ref, u, l_ce, v_ce)
         out_des[k], out_dist[k], out_mus[k] = tau_des, R @ F_des, R @ F
-        x_mus = _muscle_state_step(x_mus, S, l_mtu, v_mtu, period, 1)
-        x_ref = _reflex_filter_step(x_ref, u, l_ce, v_ce, a_ref)
+        S_held = S
+        if activation_hold == "midpoint":
+            S_held = midpoint.held(S, S if S_prev is None else S_prev)
+        S_prev = S
+        x_mus = _muscle_state_step(x_mus, S_held, l_mtu, v_mtu, period, 1)
+        x_ref = reflex.filter_step(x_ref, u, l_ce, v_ce)
         est = a_est * est + (1.0 - a_est) * js
     return MusclePathReplay(tu, out_des, out_dist, out_mus, rec)

@@ -16,7 +16,21 @@ targets                       as built         joint-space targets recovered fro
 planner_integration           explicit         implicit: the desired acceleration held over a period is
                                                planned from the state measured at its start (their
                                                model is continuous; as built it is one period behind)
+reflex_hold                   zoh              foh: the stretch reflex's four 2.5-ms filters in first-
+                                               order hold (follow the continuous filters; the zero-
+                                               order hold lags h/2 and breaks DER(l_ce) = LPF(v_ce))
+state_estimate_hold           zoh              foh: the same for the state estimate's 10-ms LPF
+activation_hold               start            midpoint: the muscles integrate the stimulation held
+                                               at its mid-period value, extrapolated from the last
+                                               period (the first-order hold of dA/dt = (S − A)/τ_A)
+torque_hold                   start            midpoint: the plant holds the muscle force of the
+                                               period's middle, F + h/2·dF/dt (the continuous
+                                               force's mean over the period to first order)
 ============================  ===============  =====================================================
+
+The last four are the discretisation of a continuous model: each zero-order hold of the as-built
+diagram reads a continuous signal h/2 late (or, in the reflex, with a spurious lead), and at
+fast movements (0.3 s) those half periods, like the planner's one period, matter.
 
 ``as_built`` targets: centre-out = inverse kinematics of the ankle end points of
 ``out_muscle_b``, sinusoid = its end postures, random = sampled. ``authors_recorded``: the
@@ -65,14 +79,23 @@ class FixedSetting:
     torque_lead_s: float = 0.0
     muscle_start: str = "slack"
     planner_integration: str = "explicit"
+    reflex_hold: str = "zoh"
+    state_estimate_hold: str = "zoh"
+    torque_hold: str = "start"
+    activation_hold: str = "start"
 
     def as_dict(self) -> dict:
         return {"model": self.model, "force_distribution": self.force_distribution, "iterations": self.iterations,
                 "distribution_exclude": list(self.exclude), "reflex_udot_start": self.udot_start, "targets": self.targets,
                 "state_estimate_tau_s": self.state_estimate_tau_s,
                 "internal_model_limits": "predicted" if self.limit_aware else "ignored", "torque_lead_s": self.torque_lead_s,
-                "muscle_start": self.muscle_start, "planner_integration": self.planner_integration}
+                "muscle_start": self.muscle_start, "planner_integration": self.planner_integration,
+                "reflex_hold": self.reflex_hold, "state_estimate_hold": self.state_estimate_hold,
+                "torque_hold": self.torque_hold, "activation_hold": self.activation_hold}
 
+
+#: the filter discretisations of ``authors_fixed`` (and ``improved``)
+AUTHORS_HOLDS = {"reflex_hold": "foh", "state_estimate_hold": "foh", "torque_hold": "midpoint", "activation_hold": "midpoint"}
 
 #: what ``improved`` changes relative to ``authors_fixed``, applied by :func:`effective_setting`
 IMPROVED = {"state_estimate_tau_s": 0.0, "internal_model_limits": "ignored", "torque_lead_s": 0.0,
@@ -130,7 +153,19 @@ def effective_setting(scn) -> FixedSetting:
     pi = "explicit" if model == "as_built" else "implicit"
     if scn.planner_integration != "model":
         pi = scn.planner_integration
-    return FixedSetting(model, fd, it, tuple(ex), ud, tg, float(tau), limits == "predicted", float(lead), ms, pi)
+    rh = AUTHORS_HOLDS["reflex_hold"] if model != "as_built" else "zoh"
+    if scn.reflex_hold != "model":
+        rh = scn.reflex_hold
+    eh = AUTHORS_HOLDS["state_estimate_hold"] if model != "as_built" else "zoh"
+    if scn.state_estimate_hold != "model":
+        eh = scn.state_estimate_hold
+    th = AUTHORS_HOLDS["torque_hold"] if model != "as_built" else "start"
+    if scn.torque_hold != "model":
+        th = scn.torque_hold
+    ah = AUTHORS_HOLDS["activation_hold"] if model != "as_built" else "start"
+    if scn.activation_hold != "model":
+        ah = scn.activation_hold
+    return FixedSetting(model, fd, it, tuple(ex), ud, tg, float(tau), limits == "predicted", float(lead), ms, pi, rh, eh, th, ah)
 
 
 @lru_cache(maxsize=1)

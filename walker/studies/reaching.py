@@ -146,6 +146,17 @@ class ReachScenario:
                                      doc="desired acceleration held over a period: explicit = the planner's state, planned "
                                          "from the state one period earlier (as built); implicit = the integrator after this "
                                          "period's update, planned from the current state (the authors' continuous model)")
+    reflex_hold: str = field("model", choices=("model", "zoh", "foh"),
+                             doc="discretisation of the stretch reflex's four 2.5-ms filters: zoh = input held over the "
+                                 "period (as built), foh = input linear between samples (follows the continuous filter)")
+    state_estimate_hold: str = field("model", choices=("model", "zoh", "foh"),
+                                     doc="discretisation of the state estimate's LPF: zoh (as built) or foh")
+    torque_hold: str = field("model", choices=("model", "start", "midpoint"),
+                             doc="muscle force the plant holds over a period: start = F(t_k) (as built), midpoint = "
+                                 "F(t_k) + h/2·dF/dt, the continuous force's mean over the period to first order")
+    activation_hold: str = field("model", choices=("model", "start", "midpoint"),
+                                 doc="stimulation the muscles hold over a period: start = S(t_k) (as built), midpoint = "
+                                     "extrapolated to t_k + h/2 (the first-order hold of the activation ODE)")
     torque_lead_joints: str = field("all", choices=("all", "hip"), doc="joints the torque lead applies to")
     targets: str = field("model", choices=("model",) + TARGET_SOURCES,
                          doc="as_built (IK of ankle points, end postures, sampled) or authors_recorded (joint-space "
@@ -319,7 +330,8 @@ def simulate(scn: ReachScenario, mv: Movements, progress=None, chunk: float = 0.
         scn.force_distribution != "nnls" else None, distribution_exclude=st.exclude, limit_aware=st.limit_aware,
         torque_lead=st.torque_lead_s * (np.ones(N_JOINTS) if scn.torque_lead_joints == "all" else
                                         np.array([1.0, 1.0, 0.0, 0.0] * 2)),
-        planner_integration=st.planner_integration,
+        planner_integration=st.planner_integration, reflex_hold=st.reflex_hold, state_estimate_hold=st.state_estimate_hold,
+        torque_hold=st.torque_hold, activation_hold=st.activation_hold,
     )
     sim = Simulator(fd.diagram)
     ctx = sim.get_mutable_context()
