@@ -11,6 +11,10 @@ internal_model_limits: model
 muscle_start: model
 torque_lead_s: -1.0
 planner_integration: model
+reflex_hold: model
+state_estimate_hold: model
+torque_hold: model
+activation_hold: model
 torque_lead_joints: all
 targets: model
 state_estimate_tau_s: 0.01
