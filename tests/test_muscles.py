@@ -498,14 +498,15 @@ def test_muscle_bank_period_substeps_and_initial_state():
 
 
 def test_muscle_bank_feedthrough():
-    """Outputs depend on the state and mtu_length only; l_ce and A on the state only."""
+    """Outputs depend on the state and mtu_length only; l_ce and A on the state only; the mid-period
+    force (the fixed trunk's torque_hold option) also on mtu_velocity, never on the stimulation."""
     bank = m.MuscleBank()
-    on_length = {"force", "fiber_velocity", "force_length", "force_velocity", "signals"}
+    on_length = {"force", "fiber_velocity", "force_length", "force_velocity", "signals", "force_midpoint"}
     expected = {}
     for u in ("stimulation", "mtu_length", "mtu_velocity"):
         for y in ("force", "fiber_length", "fiber_velocity", "force_length", "force_velocity",
-                  "activation", "signals"):  # fmt: skip
-            expected[(u, y)] = u == "mtu_length" and y in on_length
+                  "activation", "signals", "force_midpoint"):  # fmt: skip
+            expected[(u, y)] = (u == "mtu_length" and y in on_length) or (u == "mtu_velocity" and y == "force_midpoint")
     assert feedthrough_table(bank) == expected
 
 
