@@ -194,13 +194,15 @@ def test_receding_plan_past_the_end_integrates_the_closed_form_jerk():
     np.testing.assert_allclose(built[minjerk.I_A3], 1.0)  # frozen, not re-planned
 
 
-def _perfect_joint(planner, schedule, h=1e-3):
+def _perfect_joint(planner, schedule, h=1e-3, early=0.0):
     """Close ``planner`` around a perfect joint (q̈ = command, exact over a period) with the target of
-    ``schedule(t)``; phase id 0 of duration 0.1 s. Returns times, q, command (joint 0)."""
+    ``schedule(t)``; phase id 0 of duration 0.1 s (late swing unless ``early``). Returns times, q, command (joint 0)."""
     ctx = planner.CreateDefaultContext()
     q, qd, qdd = np.zeros(N_JOINTS), np.zeros(N_JOINTS), np.zeros(N_JOINTS)
     planner.GetInputPort("phase").FixValue(ctx, [0.0, 0.1])
     planner.GetInputPort("swing_mask").FixValue(ctx, np.ones(N_JOINTS))
+    if planner.HasInputPort("early"):  # the horizon's input: late swing
+        planner.GetInputPort("early").FixValue(ctx, [early])
     ts, qs, cmd = [], [], []
     for k in range(400):
         t = k * h
@@ -221,7 +223,7 @@ def test_late_swing_horizon_moves_the_joint_to_a_target_that_changes_after_the_p
     """A 0.1-s plan to 1 rad, then the (balance) target moves to 1.5 rad with the foot still up: as
     built the command is 0 after 0.1 s and the joint coasts; with a 0.05-s horizon it follows
     x''' = 60 e/T_h³ − 36 ẋ/T_h² − 9 ẍ/T_h (poles (−3.64, −2.68 ± 3.05i)/T_h) to 1.5 rad. Before
-    the plan's end both are the same planner."""
+    the plan's end, and in early swing, both are the same planner."""
     from scipy.linalg import expm
 
     Th = 0.05
@@ -244,5 +246,9 @@ def test_late_swing_horizon_moves_the_joint_to_a_target_that_changes_after_the_p
     pred = np.array([(expm(A * (tk - t[k0])) @ x0)[0] + 1.5 for tk in t[after]])
     # the discrete loop (1-ms latency, Euler jerk) against the continuous law: within 3 % of the 0.5-rad step
     assert np.max(np.abs(q1[after] - pred)) < 0.015
+    # in early swing the option is off: the as-built planner
+    _, q2, a2 = _perfect_joint(MinimumJerkPlanner(horizon=Th), target, early=1.0)
+    np.testing.assert_array_equal(q2, q0)
+    assert not MinimumJerkPlanner().HasInputPort("early")
     with pytest.raises(ValueError, match="horizon"):
         MinimumJerkPlanner(horizon=0.01)

@@ -386,6 +386,8 @@ def _supraspinal_layer(period: float, *, force_distribution: str, distribution_i
         b.Connect(target, planner.GetInputPort("target"))
         b.Connect(fsm.GetOutputPort("phase"), planner.GetInputPort("phase"))
         b.Connect(fsm.GetOutputPort("swing_mask"), planner.GetInputPort("swing_mask"))
+        if planner.early_port is not None:  # the late swing that does not freeze (MinimumJerkPlanner horizon)
+            b.Connect(fsm.GetOutputPort("early"), planner.early_port)
         for name in ("left_stance", "trailing_stance"):
             b.ExportOutput(fsm.GetOutputPort(name), name)
         b.ExportOutput(fsm.GetOutputPort("state"), "fsm_state")

@@ -395,7 +395,7 @@ def fused_update_into(cn, t, c, w, vdot_plant, cf, ci):
         qdd[k] = vdot_plant[vj[k]]
     s_plan, acc = minjerk.planner_step(c[C_PLAN:C_PLAN + minjerk.STATE_SIZE], w[W_JS:W_JS + 2 * _NJ], qdd,
                                        w[W_TARGET:W_TARGET + 3 * _NJ], w[W_PHASE], w[W_PHASE + 1], h, fc[F_FREEZE],
-                                       w[W_MASK:W_MASK + _NJ], fc[F_ACC_LIMIT], fc[F_PLAN_HORIZON])
+                                       w[W_MASK:W_MASK + _NJ], fc[F_ACC_LIMIT], 0.0 if early else fc[F_PLAN_HORIZON])
     cn[C_PLAN:C_PLAN + minjerk.STATE_SIZE] = s_plan
     cn[C_DACC:C_DACC + _NJ] = acc
     # stretch reflex filters

@@ -49,10 +49,12 @@ class MinimumJerkPlanner(LeafSystem):
     authors' continuous-time (ode15s) fixed-trunk model (issue 11); the discrete state and its
     update are the same in both.
 
-    ``horizon`` [s] > 0 (an extension, not in the original): a phase that outlasts its plan (late
-    swing with the foot still up) keeps re-planning to the current target with the remaining time
-    held at ``horizon`` instead of commanding 0 (:func:`walker.supraspinal.minjerk.receding_update`);
-    0 = as built.
+    ``horizon`` [s] > 0 (an extension, not in the original): a late swing that outlasts its plan
+    (the foot still up) keeps re-planning to the current target with the remaining time held at
+    ``horizon`` instead of commanding 0 (:func:`walker.supraspinal.minjerk.receding_update`); the
+    block then has a further input ``early`` (1, the state machine's EarlyLate flag, > 0.5 = early
+    swing, where the option is off: the state machine ends early swing at the end of its plan, and
+    the walk's first phase, planned from t = 0, would otherwise see one receding period); 0 = as built.
 
     Inputs: ``joint_state`` (16: q, q̇), ``joint_acceleration`` (8: q̈),
     ``target`` (24: angles, velocities, accelerations), ``phase`` (2: id, duration
@@ -75,6 +77,7 @@ class MinimumJerkPlanner(LeafSystem):
         self.target_port = self.DeclareVectorInputPort("target", 3 * N_JOINTS)
         self.phase_port = self.DeclareVectorInputPort("phase", 2)
         self.swing_mask_port = self.DeclareVectorInputPort("swing_mask", N_JOINTS)
+        self.early_port = self.DeclareVectorInputPort("early", 1) if self.horizon > 0.0 else None
         init = np.zeros(minjerk.STATE_SIZE)
         init[minjerk.I_PHASE] = -1.0  # forces a reset at the first update
         self._plan_index = self.DeclareDiscreteState(init)
@@ -91,8 +94,14 @@ class MinimumJerkPlanner(LeafSystem):
         return minjerk.planner_step(
             context.get_discrete_state(self._plan_index).get_value(), self.joint_state_port.Eval(context),
             self.joint_acceleration_port.Eval(context), self.target_port.Eval(context), phase[0], phase[1],
-            self.period, FREEZE_BELOW, self.swing_mask_port.Eval(context), ACCEL_LIMIT, self.horizon,
+            self.period, FREEZE_BELOW, self.swing_mask_port.Eval(context), ACCEL_LIMIT, self._horizon_now(context),
         )
+
+    def _horizon_now(self, context) -> float:
+        """The re-planning horizon in force: 0 (as built) in early swing or without the option."""
+        if self.early_port is None or self.early_port.Eval(context)[0] > 0.5:
+            return 0.0
+        return self.horizon
 
     def _CalcUpdatedAcceleration(self, context, output):
         output.SetFromVector(self._step(context)[1])
