@@ -210,3 +210,34 @@ def test_fused_controller_reproduces_the_block_diagram_with_the_proportional_hea
     want = min(K * (np.radians(30.0) - initial_heading()), sat)  # 0.1057 saturates at 0.06
     assert on[0, 5] - off[0, 5] == pytest.approx(LEFT_TURN_LATERAL * want, abs=1e-12)
     np.testing.assert_array_equal(np.delete(on[0], 5), np.delete(off[0], 5))
+
+
+@pytest.mark.parametrize("frame", ["com_velocity", "filtered_hips", "limited_hips"])
+def test_fused_controller_reproduces_the_block_diagram_with_the_balance_frame_on(one_second, frame):
+    """The balance law's frame (walker.sensors.balance_frame, an extension) in both controllers: 1 s with a
+    0.3-s frame filter (limited_hips: bound 2°, so that it acts); same trajectories to 1e-9, the frame state
+    equals the block's, and the law's targets differ from the walk in the hips' frame (the option acts) while
+    the first sample is the same state."""
+    from walker.sensors.balance_frame import BalanceFrame
+
+    extra = [("balance_frame", frame), ("balance_frame_tau_s", 0.3), ("balance_frame_max_yaw_deg", 2.0)]
+    logs, states = {}, {}
+    for controller in ("block_diagram", "fused"):
+        wd, sim = W.make_simulator(_scenario(controller, extra))
+        sim.AdvanceTo(1.0)
+        ctx = sim.get_context()
+        logs[controller] = {k: lg.FindLog(ctx).data().T.copy() for k, lg in wd.loggers.items()}
+        if controller == "block_diagram":
+            block = wd.layers["sensors"].GetSubsystemByName("balance_frame")
+            assert isinstance(block, BalanceFrame)
+            states[controller] = block.GetMyContextFromRoot(ctx).get_discrete_state(0).get_value().copy()
+        else:
+            c = wd.controller.state(wd.controller.GetMyContextFromRoot(ctx))
+            o, n = F.STATE_LAYOUT["balance_frame"]
+            states[controller] = c[o:o + n]
+    for name in logs["block_diagram"]:
+        np.testing.assert_allclose(logs["fused"][name], logs["block_diagram"][name], rtol=0, atol=1e-9, err_msg=name)
+    np.testing.assert_allclose(states["fused"], states["block_diagram"], rtol=0, atol=1e-9)
+    off = one_second["fused"][2]
+    np.testing.assert_array_equal(logs["fused"]["plant_state"][0], off["plant_state"][0])
+    assert np.abs(logs["fused"]["target"] - off["target"]).max() > 1e-4

@@ -48,6 +48,7 @@ from .muscles.mtu import (SIGNALS, MuscleBank, MuscleTorques, MusculoskeletalGeo
 from .sensors.contact import ContactSensor
 from .sensors.filters import filtered_derivative, low_pass_filter
 from .sensors.layout import N_BODY
+from .sensors.balance_frame import BalanceFrame, check_frame_tau, frame_mode
 from .sensors.vestibular import add_vestibular
 from .spinal.leg_selector import LegSelector
 from .spinal.stance_reflexes import add_stance_reflexes
@@ -217,7 +218,7 @@ def _pass(b: DiagramBuilder, name: str, size: int):
 
 def _body_layer(period: float, *, fixed_trunk: bool, trunk_height: float = 1.5, contact_solver: str | None = None,
                 ground: str = "half_space", push: bool = False, external_torque: bool = False, log: Sequence[str] = (),
-                obstacles=()):
+                obstacles=(), foot_friction: float | None = None):
     """Body (MODEL_SPEC §2): plant and scene graph, soft joint limits, the joint-state selections and
     (``push``) the :class:`walker.body.perturbation.PushPulse` on the trunk; with ``obstacles``, the boxes
     (:mod:`walker.body.obstacles`) and their ``obstacle_monitor``.
@@ -232,7 +233,7 @@ def _body_layer(period: float, *, fixed_trunk: bool, trunk_height: float = 1.5, 
                                  ground=False)
     else:
         body = body_mod.add_body(b, time_step=period, fixed_trunk=False, ground=True, contact_approximation=contact_solver,
-                                 ground_shape=ground, obstacles=obstacles)
+                                 ground_shape=ground, obstacles=obstacles, foot_friction=foot_friction)
     plant = body.plant
     if obstacles:
         add_obstacle_monitor(b, body, period)
@@ -309,13 +310,15 @@ def _muscle_layer(period: float, muscle_substeps, log: Sequence[str] = (), torqu
 
 
 def _sensor_layer(body, period: float, *, state_estimate_tau: float, state_estimate_x0=None, trunk_height: float = 1.5,
-                  state_estimate_hold: str = "zoh", log: Sequence[str] = ()):
+                  state_estimate_hold: str = "zoh", log: Sequence[str] = (), balance_frame: tuple | None = None):
     """Sensors (MODEL_SPEC §1.3, §2.7, §2.10): the internal model's delayed joint state and, for the
     walking body, the vestibular system and the foot-contact flags; a welded trunk's pose is known.
 
     Inputs ``joint_state`` (16) and (walking) ``plant_state``; outputs ``joint_state_estimate`` (16),
     ``world_sensors`` (12; for a fixed trunk its constant pose) and (walking) ``body_sensors`` (13),
-    ``contact`` (2). Returns the layer and its state-estimate LPF.
+    ``contact`` (2) and, with ``balance_frame = (name, tau)`` (not ``hips``), ``balance_sensors`` (13, the
+    balance law's input, :class:`walker.sensors.balance_frame.BalanceFrame`). Returns the layer and its
+    state-estimate LPF.
     """
     b = DiagramBuilder()
     estimate = b.AddNamedSystem("state_estimate",
@@ -334,6 +337,12 @@ def _sensor_layer(body, period: float, *, state_estimate_tau: float, state_estim
     b.ExportOutput(vest.body_sensors, "body_sensors")
     b.ExportOutput(vest.world_sensors, "world_sensors")
     b.ExportOutput(contact.GetOutputPort("contact"), "contact")
+    if balance_frame is not None:  # the balance law's frame (extension; off = the hips' heading frame)
+        frame = b.AddNamedSystem("balance_frame", BalanceFrame(body, period, *balance_frame))
+        b.Connect(state, frame.GetInputPort("state"))
+        b.Connect(vest.body_sensors, frame.GetInputPort("body_sensors"))
+        b.ExportOutput(frame.GetOutputPort("balance_sensors"), "balance_sensors")
+        b.ExportOutput(frame.GetOutputPort("frame_yaw"), "balance_frame_yaw")
     return _build_layer(b, "sensors", log), estimate
 
 
@@ -371,6 +380,8 @@ def _supraspinal_layer(period: float, *, force_distribution: str, distribution_i
             b.ConnectInput("body_sensors", fsm.body_sensors_port)
         b.Connect(fsm.GetOutputPort("left_stance"), balance.GetInputPort("left_stance"))
         b.Connect(fsm.GetOutputPort("early"), balance.GetInputPort("early"))
+        if balance.frame_yaw_port is not None:
+            b.ExportInput(balance.frame_yaw_port, "balance_frame_yaw")
         target = balance.GetOutputPort("target")
         if heading is not None:  # direction control (not in the original; paper Fig. 8): offset on the hip-roll target
             b.AddNamedSystem("heading_control", heading)
@@ -497,7 +508,7 @@ def _add_layers(builder, period, *, fixed_trunk: bool, trunk_height: float = 1.5
                 params=None, external_torque: bool = False, planner_integration: str = "explicit",
                 log: Sequence[LogName] = (), obstacle_override=None, obstacles=(), heading=None, plan_horizon: float = 0.0,
                 state_estimate_hold: str = "zoh", reflex_hold: str = "zoh", torque_hold: str = "start",
-                activation_hold: str = "start"):
+                activation_hold: str = "start", balance_frame=None, foot_friction=None):
     """One sub-diagram per layer (:data:`LAYERS`) in ``builder``, wired through their named ports.
 
     Returns the layers (name -> sub-diagram), the :class:`walker.body.plant.Body`, the leaf
@@ -507,11 +518,13 @@ def _add_layers(builder, period, *, fixed_trunk: bool, trunk_height: float = 1.5
     log = [_log_key(name) for name in log]
     body_d, body, joints, qdd, pulse = _body_layer(period, fixed_trunk=fixed_trunk, trunk_height=trunk_height,
                                                    contact_solver=contact_solver, ground=ground, push=push,
-                                                   external_torque=external_torque, log=log, obstacles=obstacles)
+                                                   external_torque=external_torque, log=log, obstacles=obstacles,
+                                                   foot_friction=foot_friction)
     mus_d, geometry, muscles, torques = _muscle_layer(period, muscle_substeps, log, torque_hold=torque_hold,
                                                       activation_hold=activation_hold)
     sen_d, estimate = _sensor_layer(body, period, state_estimate_tau=state_estimate_tau, state_estimate_x0=state_estimate_x0,
-                                    trunk_height=trunk_height, state_estimate_hold=state_estimate_hold, log=log)
+                                    trunk_height=trunk_height, state_estimate_hold=state_estimate_hold, log=log,
+                                    balance_frame=balance_frame)
     sup_d, planner, inv_dyn, dist, inv_mus, lead = _supraspinal_layer(
         period, force_distribution=force_distribution, distribution_iterations=distribution_iterations,
         distribution_exclude=distribution_exclude, limit_aware=limit_aware, torque_lead=torque_lead, schedule=schedule,
@@ -535,7 +548,11 @@ def _add_layers(builder, period, *, fixed_trunk: bool, trunk_height: float = 1.5
     _connect(builder, L["body"], L["supraspinal"], "joint_state", "joint_acceleration")
     if not fixed_trunk:
         _connect(builder, L["supraspinal"], L["spinal"], "left_stance", "trailing_stance")
-        _connect(builder, L["sensors"], L["supraspinal"], "body_sensors", "contact")
+        _connect(builder, L["sensors"], L["supraspinal"], "contact")
+        builder.Connect(L["sensors"].GetOutputPort("body_sensors" if balance_frame is None else "balance_sensors"),
+                        L["supraspinal"].GetInputPort("body_sensors"))
+        if balance_frame is not None:
+            _connect(builder, L["sensors"], L["supraspinal"], "balance_frame_yaw")
         _connect(builder, L["sensors"], L["spinal"], "body_sensors")
         builder.Connect(L["muscles"].GetOutputPort("force"), L["spinal"].GetInputPort("muscle_force"))
         _connect(builder, L["body"], L["sensors"], "plant_state")
@@ -785,7 +802,9 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
                  obstacles=(), heading_offset: float = 0.0, heading_band: float = 0.0,
                  heading_target: float = 0.0, late_swing_horizon: float = 0.0, step_timing_min: float = 0.0,
                  step_timing_band: tuple[float, float] = (-0.03, 0.2), heading_law: str = "band", heading_gain: float = 0.0,
-                 heading_rate_gain: float = 0.0, heading_rate_tau: float = 0.0) -> WalkerDiagram:
+                 heading_rate_gain: float = 0.0, heading_rate_tau: float = 0.0, balance_frame: str = "hips",
+                 balance_frame_tau: float = 1.0, balance_frame_max_yaw_deg: float = 20.0,
+                 foot_friction: float | None = None) -> WalkerDiagram:
     """The walking model (MODEL_SPEC §1.2): free body on the ground, spinal and supraspinal layers.
 
     Signal flow in addition to :func:`build_fixed_trunk`::
@@ -836,6 +855,12 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
     ``heading_law``: ``"band"`` (the paper's on/off law, as built) or ``"proportional"`` (saturated at
     ``heading_offset``, gain ``heading_gain`` [rad/rad], damping ``heading_rate_gain`` [s] on the turn
     rate, the DER of time constant ``heading_rate_tau`` [s] of the heading, or the sensed yaw rate at 0).
+    ``balance_frame`` (``hips`` = as built, ``com_velocity``, ``filtered_hips``, ``limited_hips``),
+    ``balance_frame_tau`` [s] and ``balance_frame_max_yaw_deg`` (``limited_hips``):
+    the frame of the foot-placement law's d and v (:mod:`walker.sensors.balance_frame`, an extension; a
+    ``balance_frame`` block in the sensors layer feeds ``balance_control``; ``hips``: no such block).
+    ``foot_friction``: the foot-ground friction coefficient (an option beyond the spec,
+    :func:`walker.body.plant.ground_proximity_properties`; None = as built, 0.8).
     """
     check_contact_solver(contact_solver)
     x0 = state_estimate_initial(state_estimate_start)
@@ -845,7 +870,9 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
         builder = DiagramBuilder()
     fsm = GaitStateMachine(period, STEP_DURATION if step_duration is None else step_duration, double_support,
                            step_timing_min, step_timing_band)
-    balance = BalanceControl(period, params=params)
+    frame = None if frame_mode(balance_frame) == 0 else (balance_frame, check_frame_tau(balance_frame_tau),
+                                                         balance_frame_max_yaw_deg)
+    balance = BalanceControl(period, params=params, frame=frame is not None)
     heading = HeadingControl(heading_offset, heading_band, heading_target, law=heading_law, gain=heading_gain,
                              rate_gain=heading_rate_gain, rate_tau=heading_rate_tau,
                              period=period) if heading_offset > 0.0 else None
@@ -854,7 +881,7 @@ def build_walker(*, period: float = 1e-3, contact_solver: str = body_mod.DEFAULT
                                        state_estimate_x0=x0, distribution_iterations=distribution_iterations, fsm=fsm,
                                        balance=balance, params=params, external_torque=external_torque, log=log,
                                        obstacle_override=obstacle_override, obstacles=obstacles, heading=heading,
-                                       plan_horizon=late_swing_horizon)
+                                       plan_horizon=late_swing_horizon, balance_frame=frame, foot_friction=foot_friction)
     loggers = _log(builder, {
         "plant_state": L["body"].GetOutputPort("plant_state"),
         "contact": L["sensors"].GetOutputPort("contact"),

@@ -43,6 +43,7 @@ block (block diagram)                  state                                    
 ``muscles``                            A, l_ce                                  44
 ``heading_control`` (option)           turn-rate filter DER_τ (proportional     1
                                        law, unused otherwise)
+``balance_frame`` (option)             frame reference + 6 filtered sensors     8
 ``stance_reflexes_left/right``         delay ring buffers                       2 × (1 + 17·26)
 stateless                              joint_state, Vestibular, ContactSensor,
                                        HeadingControl (option, off by default),
@@ -86,6 +87,7 @@ from .diagrams import (STATE_ESTIMATE_TAU, check_contact_solver, finish_diagram,
                        state_estimate_initial)
 from .model.params import N_JOINTS, N_MUSCLES, N_MUSCLES_LEG, initial_joint_angles, mat_file
 from .muscles.mtu import GEOMETRY_SIZE, MuscleBank, _bank_signals, _muscle_state_step, _torque_of, geometry_outputs, mtu_lengths
+from .sensors import balance_frame
 from .sensors.contact import ContactSensor, contact_flags_of, sphere_heights_kernel
 from .sensors.filters import lowpass_coefficient
 from .sensors.layout import N_BODY, N_BODY_RAW, N_WORLD, TRUNK_ROT_SAG
@@ -121,9 +123,9 @@ def _layout(parts):
 STATE_LAYOUT, _STATE_FIXED = _layout((
     ("state_estimate", 2 * _NJ), ("trunk_rate_der", 2), ("body_sensors", N_BODY), ("world_sensors", N_WORLD),
     ("fsm", 4), ("balance", 2), ("planner", minjerk.STATE_SIZE), ("desired_acceleration", _NJ),
-    ("stretch_reflex", 4 * _NM), ("muscles", 2 * _NM), ("heading_filter", 1),
+    ("stretch_reflex", 4 * _NM), ("muscles", 2 * _NM), ("heading_filter", 1), ("balance_frame", balance_frame.STATE_SIZE),
 ))
-C_EST, C_DER, C_BODY, C_WORLD, C_FSM, C_BAL, C_PLAN, C_DACC, C_REFL, C_MUS, C_HEAD = (STATE_LAYOUT[k][0] for k in STATE_LAYOUT)
+C_EST, C_DER, C_BODY, C_WORLD, C_FSM, C_BAL, C_PLAN, C_DACC, C_REFL, C_MUS, C_HEAD, C_BFRAME = (STATE_LAYOUT[k][0] for k in STATE_LAYOUT)
 C_STANCE = _STATE_FIXED  # left buffer, then right buffer (each 1 + depth · ROW_SIZE)
 
 #: the output vector: the logged signals first (logger name -> (offset, size)), then every other
@@ -136,9 +138,10 @@ SIGNAL_LAYOUT, SIGNAL_FIXED = _layout((
     ("descending_command", _NM), ("swing_stimulation", _NM), ("stance_stimulation_left", N_MUSCLES_LEG),
     ("stance_stimulation_right", N_MUSCLES_LEG), ("muscle_torque", _NJ), ("limit_torque", _NJ), ("joint_torque", _NJ),
     ("phase", 2), ("left_stance", 1), ("early", 1), ("swing_mask", _NJ), ("trailing_stance", 1),
+    ("balance_frame_raw", balance_frame.RAW_SIZE),
 ))
 (W_CONTACT, W_FSM, W_TARGET, W_DACC, W_STIM, W_FORCE, W_BODY, W_JS, W_RAW, W_RATE, W_GEO, W_MSIG, W_TAUD, W_FDES, W_SDES,
- W_U, W_SSW, W_SSTL, W_SSTR, W_TAUM, W_TAUL, W_TAU, W_PHASE, W_LEFT, W_EARLY, W_MASK, W_TRAIL) = (
+ W_U, W_SSW, W_SSTL, W_SSTR, W_TAUM, W_TAUL, W_TAU, W_PHASE, W_LEFT, W_EARLY, W_MASK, W_TRAIL, W_BFRAME) = (
     SIGNAL_LAYOUT[k][0] for k in SIGNAL_LAYOUT)
 W_GF = SIGNAL_FIXED  # generalized force (nv)
 #: the logged signals of :func:`walker.diagrams.build_walker` besides ``plant_state``
@@ -152,8 +155,9 @@ _M_F, _M_FL, _M_FV, _M_VCE, _M_LCE = (W_MSIG + k * _NM for k in range(5))
 (F_H, F_A_EST, F_B_EST, F_A_DER, F_B_DER, F_CINV_DER, F_A_SEN, F_B_SEN, F_A_BAL, F_A_REFL, F_REFL_TAU, F_KL, F_KV, F_HH,
  F_DUR_EARLY, F_DUR_LATE, F_EARLY_SWING, F_DOUBLE_SUPPORT, F_FLOOR, F_GROUND, F_RADIUS, F_LIM_K, F_LIM_W,
  F_FREEZE, F_ACC_LIMIT, F_HEAD_OFFSET, F_HEAD_BAND, F_HEAD_DESIRED, F_HEAD_SIGN, F_PLAN_HORIZON, F_TIMING_MIN,
- F_TIMING_LO, F_TIMING_HI, F_HEAD_LAW, F_HEAD_KP, F_HEAD_KD, F_HEAD_A, F_HEAD_B, F_HEAD_CINV) = range(39)
-N_FC = 39
+ F_TIMING_LO, F_TIMING_HI, F_HEAD_LAW, F_HEAD_KP, F_HEAD_KD, F_HEAD_A, F_HEAD_B, F_HEAD_CINV, F_BFRAME_MODE, F_A_BFRAME,
+ F_BFRAME_MAX_YAW) = range(42)
+N_FC = 42
 # int constants ``ic``
 I_NQ, I_NV, I_ITER, I_SUBSTEPS, I_CIQ, I_CIVX, I_RIQ, I_RIV = range(8)
 N_IC = 8
@@ -256,6 +260,11 @@ def fused_signals_into(w, xp, c, cf, ci):
     heights = sphere_heights_kernel(R[al], pp[al], R[ar], pp[ar], points, fc[F_GROUND])
     contact = contact_flags_of(heights, fc[F_RADIUS])
     w[W_CONTACT:W_CONTACT + 2] = contact
+    # the balance law's frame (walker.sensors.balance_frame; off = mode 0, the hips' heading frame)
+    if fc[F_BFRAME_MODE] > 0.5:
+        w[W_BFRAME:W_BFRAME + balance_frame.RAW_SIZE] = balance_frame.frame_raw(
+            int(fc[F_BFRAME_MODE] + 0.5), fc[F_BFRAME_MAX_YAW], c[C_BFRAME], c[C_BFRAME + 1], mat_vec(R_MW, pp[0]), mat_vec(R_MW, v),
+            mat_vec(R_MW, pp[hl]), mat_vec(R_MW, pp[hr]), mat_vec(R_MW, pp[al]), mat_vec(R_MW, pp[ar]))
     # DER_0.015 output y = C x + D u (C = −1/τ, D = 1/τ)
     cinv = fc[F_CINV_DER]
     for i in range(2):
@@ -388,7 +397,15 @@ def fused_update_into(cn, t, c, w, vdot_plant, cf, ci):
         cn[C_FSM + 3] = 0.0
     left, early = w[W_LEFT] > 0.5, w[W_EARLY] > 0.5
     # balance control target filters (input: filtered body sensors = LPF state)
-    cn[C_BAL:C_BAL + 2] = _balance_step(c[C_BAL:C_BAL + 2], fc[F_A_BAL], c[C_BODY:C_BODY + N_BODY], left, early, p)
+    if fc[F_BFRAME_MODE] > 0.5:  # the law reads d and v in the balance frame (walker.sensors.balance_frame)
+        sb = balance_frame.balance_sensors(c[C_BODY:C_BODY + N_BODY], c[C_BFRAME:C_BFRAME + balance_frame.STATE_SIZE])
+        cn[C_BAL:C_BAL + 2] = balance_frame.rotated_balance_step(c[C_BAL:C_BAL + 2], fc[F_A_BAL], sb, left, early, p,
+                                                                 w[W_BFRAME + balance_frame.RAW_SIZE - 1])
+        cn[C_BFRAME:C_BFRAME + balance_frame.STATE_SIZE] = balance_frame.frame_step(
+            c[C_BFRAME:C_BFRAME + balance_frame.STATE_SIZE], w[W_BFRAME:W_BFRAME + balance_frame.RAW_SIZE], fc[F_A_BFRAME],
+            fc[F_A_SEN])
+    else:
+        cn[C_BAL:C_BAL + 2] = _balance_step(c[C_BAL:C_BAL + 2], fc[F_A_BAL], c[C_BODY:C_BODY + N_BODY], left, early, p)
     # planner (q̈ = MatrixGain selection of the plant's generalized acceleration)
     qdd = np.empty(_NJ)
     for k in range(_NJ):
@@ -442,7 +459,9 @@ class FusedController(LeafSystem):
                  obstacle_override=None, heading_offset: float = 0.0, heading_band: float = 0.0,
                  heading_target: float = 0.0, late_swing_horizon: float = 0.0, step_timing_min: float = 0.0,
                  step_timing_band: tuple[float, float] = (-0.03, 0.2), heading_law: str = "band", heading_gain: float = 0.0,
-                 heading_rate_gain: float = 0.0, heading_rate_tau: float = 0.0):
+                 heading_rate_gain: float = 0.0, heading_rate_tau: float = 0.0, balance_frame_name: str = "hips",
+                 balance_frame_tau: float = balance_frame.DEFAULT_FRAME_TAU,
+                 balance_frame_max_yaw_deg: float = balance_frame.DEFAULT_MAX_YAW_DEG):
         super().__init__()
         if force_distribution not in FORCE_DISTRIBUTION_METHODS or FORCE_DISTRIBUTION_METHODS[force_distribution] is None:
             allowed = [k for k, v in FORCE_DISTRIBUTION_METHODS.items() if v is not None]
@@ -490,6 +509,9 @@ class FusedController(LeafSystem):
         fc[F_HEAD_LAW] = float(HEADING_LAWS.index(heading.law))
         fc[F_HEAD_KP], fc[F_HEAD_KD] = heading.gain, heading.rate_gain
         fc[F_HEAD_A], fc[F_HEAD_B], fc[F_HEAD_CINV] = heading.filter_a, 1.0 - heading.filter_a, heading.inv_tau
+        fc[F_BFRAME_MODE] = balance_frame.frame_mode(balance_frame_name)
+        fc[F_A_BFRAME] = lowpass_coefficient(balance_frame.check_frame_tau(balance_frame_tau), h)
+        fc[F_BFRAME_MAX_YAW] = np.radians(balance_frame.check_max_yaw(balance_frame_max_yaw_deg))
         r = inv_dyn._rnea
         ic = np.zeros(N_IC, np.int64)
         ic[I_NQ], ic[I_NV] = nq, nv
@@ -537,6 +559,7 @@ class FusedController(LeafSystem):
         c[C_PLAN + minjerk.I_PHASE] = -1.0
         c[C_MUS:C_MUS + 2 * _NM] = self._muscles._initial_state(mtu_lengths(initial_joint_angles()), None)
         c[C_HEAD] = initial_heading()  # the turn-rate filter at the initial heading (HeadingControl's default state)
+        c[C_BFRAME:C_BFRAME + balance_frame.STATE_SIZE] = balance_frame.initial_state()
         return c
 
     def signals(self, plant_state, c) -> np.ndarray:
@@ -646,7 +669,9 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = body_mod.D
                        heading_target: float = 0.0, late_swing_horizon: float = 0.0, step_timing_min: float = 0.0,
                        step_timing_band: tuple[float, float] = (-0.03, 0.2), heading_law: str = "band",
                        heading_gain: float = 0.0, heading_rate_gain: float = 0.0,
-                       heading_rate_tau: float = 0.0) -> FusedWalkerDiagram:
+                       heading_rate_tau: float = 0.0, balance_frame: str = "hips",
+                       balance_frame_tau: float = 1.0, balance_frame_max_yaw_deg: float = 20.0,
+                       foot_friction: float | None = None) -> FusedWalkerDiagram:
     """The walking model of :func:`walker.diagrams.build_walker` (same arguments, same trajectories)
     with the controller as one :class:`FusedController`.
 
@@ -673,7 +698,7 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = body_mod.D
     if own:
         builder = DiagramBuilder()
     body = body_mod.add_body(builder, time_step=period, fixed_trunk=False, ground=True, contact_approximation=contact_solver,
-                             ground_shape=ground, obstacles=obstacles)
+                             ground_shape=ground, obstacles=obstacles, foot_friction=foot_friction)
     plant = body.plant
     ctrl = builder.AddNamedSystem("controller", FusedController(
         body, period, muscle_substeps=muscle_substeps, force_distribution=force_distribution, params=params,
@@ -682,7 +707,8 @@ def build_fused_walker(*, period: float = 1e-3, contact_solver: str = body_mod.D
         obstacle_override=obstacle_override, heading_offset=heading_offset, heading_band=heading_band,
         heading_target=heading_target, late_swing_horizon=late_swing_horizon, step_timing_min=step_timing_min,
         step_timing_band=step_timing_band, heading_law=heading_law, heading_gain=heading_gain,
-        heading_rate_gain=heading_rate_gain, heading_rate_tau=heading_rate_tau))
+        heading_rate_gain=heading_rate_gain, heading_rate_tau=heading_rate_tau, balance_frame_name=balance_frame,
+        balance_frame_tau=balance_frame_tau, balance_frame_max_yaw_deg=balance_frame_max_yaw_deg))
     builder.Connect(plant.get_state_output_port(), ctrl.plant_state_port)
     builder.Connect(plant.get_generalized_acceleration_output_port(), ctrl.generalized_acceleration_port)
     # C++ split: [logged signals, other block outputs, generalized force]; ONE logger for all the logged

@@ -406,14 +406,41 @@ class _RigidHalfSpaceNote(logging.Filter):
 logging.getLogger("drake").addFilter(_RigidHalfSpaceNote())
 
 
-def ground_proximity_properties() -> ProximityProperties:
-    """Ground side of the point contact (§2.7): same per-side values as the spheres."""
+#: allowed foot-ground friction coefficients of the ``foot_friction`` option (Drake's combination
+#: 2 μ_f μ_g / (μ_f + μ_g) with the foot's μ_f = 0.8 reaches at most 1.6)
+FOOT_FRICTION_RANGE = (0.1, 1.5)
+
+
+def ground_friction_for(mu_pair: float, mu_foot: float) -> float:
+    r"""The ground's friction coefficient that makes Drake's pair value ``mu_pair``.
+
+    Drake combines the two geometries' coefficients as :math:`\mu = 2\mu_f\mu_g/(\mu_f+\mu_g)`, so
+    :math:`\mu_g = \mu\,\mu_f/(2\mu_f - \mu)` (needs μ < 2 μ_f)."""
+    lo, hi = FOOT_FRICTION_RANGE
+    if not lo <= mu_pair <= hi or mu_pair >= 2.0 * mu_foot:
+        raise ValueError(f"foot_friction = {mu_pair} is out of range: allowed [{lo}, {hi}] (and < 2 x the foot's {mu_foot})")
+    return mu_pair * mu_foot / (2.0 * mu_foot - mu_pair)
+
+
+def ground_proximity_properties(foot_friction: float | None = None) -> ProximityProperties:
+    """Ground side of the point contact (§2.7): same per-side values as the spheres.
+
+    ``foot_friction`` (an option, not the spec: None = as built, μ_s 0.9 / μ_d 0.8 on both sides, so
+    the pair's 0.8 in Drake's discrete solvers, which use μ_d only): the ground's static and dynamic
+    coefficients are set to :func:`ground_friction_for` so that the foot-ground pair has this μ
+    (e.g. 0.9 = the spec's static peak μ_s as the only coefficient)."""
     c = contact_properties(sphere=False)
     props = ProximityProperties()
+    if foot_friction is None:
+        friction = CoulombFriction(c["mu_static"], c["mu_dynamic"])
+    else:
+        g_s = ground_friction_for(float(foot_friction), c["mu_static"])
+        g_d = ground_friction_for(float(foot_friction), c["mu_dynamic"])
+        friction = CoulombFriction(max(g_s, g_d), g_d)
     AddContactMaterial(
         dissipation=c["hunt_crossley_dissipation"],
         point_stiffness=c["point_contact_stiffness"],
-        friction=CoulombFriction(c["mu_static"], c["mu_dynamic"]),
+        friction=friction,
         properties=props,
     )
     props.AddProperty("material", "relaxation_time", c["relaxation_time"])
@@ -431,6 +458,7 @@ def add_body(
     stiction_tolerance: float | None = None,
     ground_shape: str = "half_space",
     obstacles=(),
+    foot_friction: float | None = None,
 ) -> Body:
     """Add the walker plant and scene graph to ``builder`` (MODEL_SPEC §2).
 
@@ -456,6 +484,8 @@ def add_body(
         obstacles: :class:`walker.body.obstacles.ObstacleBox` es welded to the world; with any,
             the feet and shanks get collision boxes that touch only the obstacles
             (:func:`walker.body.obstacles.register_obstacles`). None by default (as built).
+        foot_friction: the foot-ground friction coefficient of Drake's discrete solvers (an option
+            beyond the spec, :func:`ground_proximity_properties`); None = as built (μ_d = 0.8).
 
     Returns:
         :class:`Body`. Point contact, gravity 9.81 m/s² along model −y (Drake −z),
@@ -494,7 +524,7 @@ def add_body(
             shape, X_WG = HalfSpace(), RigidTransform()
         else:
             raise ValueError(f"ground_shape must be 'half_space' or 'brick', got {ground_shape!r}")
-        ground_id = plant.RegisterCollisionGeometry(world, X_WG, shape, "ground", ground_proximity_properties())
+        ground_id = plant.RegisterCollisionGeometry(world, X_WG, shape, "ground", ground_proximity_properties(foot_friction))
         plant.RegisterVisualGeometry(
             world, RigidTransform([0, 0, -0.05]), Box(20.0, 20.0, 0.1), "ground_visual",
             np.array([0.75, 0.75, 0.7, 1.0]),

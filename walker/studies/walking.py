@@ -22,12 +22,13 @@ import yaml
 from pydrake.systems.analysis import Simulator
 
 from ..body.kinematics import FOOT_ROWS, chain_kinematics
-from ..body.plant import CONTACT_SOLVERS, DEFAULT_CONTACT_SOLVER, FOOT_COM, check_contact_solver, failure_reason, world_to_model
+from ..body.plant import CONTACT_SOLVERS, DEFAULT_CONTACT_SOLVER, FOOT_COM, FOOT_FRICTION_RANGE, check_contact_solver, failure_reason, world_to_model
 from ..diagrams import build_walker
 from ..fused import build_fused_walker
 from ..model.params import DATA_DIR, LEGS, MUSCLE_NAMES, PARAM_GROUPS, PARAM_NAMES, ControllerParams, params_vector, raw
 from ..model.scenario import ScenarioError, dump_scenario, field, load_scenario
 from ..supraspinal.planner import FREEZE_BELOW
+from ..sensors.balance_frame import BALANCE_FRAMES, DEFAULT_FRAME_TAU, DEFAULT_MAX_YAW_DEG, FRAME_TAU_RANGE, MAX_YAW_RANGE_DEG
 from . import plots
 from .animation import write_replay
 from .gait_analysis import CLINICAL, analyse_gait, clinical_angles, heel_strike_indices, markers_at
@@ -123,9 +124,27 @@ class WalkScenario:
     step_timing_lo_m: float = field(-0.03, range=(-0.5, 0.5),
                                     doc="XcoM step timing: lower bound of ξ (XcoM from the stance ankle toward the swing side)")
     step_timing_hi_m: float = field(0.2, range=(-0.5, 0.5), doc="XcoM step timing: upper bound of ξ")
+    balance_frame: str = field("hips", choices=BALANCE_FRAMES,
+                               doc="frame of the foot-placement law's d and v (walker.sensors.balance_frame; an extension): "
+                                   "hips = the hip line's heading frame (as built, MODEL_SPEC §2.10), com_velocity = the "
+                                   "direction of the low-pass-filtered trunk-COM velocity, filtered_hips = the low-pass-filtered "
+                                   "hip line, limited_hips = the hips' frame within +-balance_frame_max_yaw_deg of the filtered "
+                                   "COM-velocity direction, held at that bound beyond")
+    balance_frame_tau_s: float = field(DEFAULT_FRAME_TAU, range=FRAME_TAU_RANGE,
+                                       doc="time constant of the balance frame's reference filter (unused with hips)")
+    balance_frame_max_yaw_deg: float = field(DEFAULT_MAX_YAW_DEG, range=MAX_YAW_RANGE_DEG,
+                                             doc="limited_hips: the hips' yaw against the travel direction up to which "
+                                                 "the frame is the hips'")
+    foot_friction: float = field(0.0, range=(0.0, FOOT_FRICTION_RANGE[1]),
+                                 doc="foot-ground friction coefficient of Drake's discrete solvers (a body option beyond the "
+                                     "spec: walker.body.plant.ground_proximity_properties); 0 = as built, the spec's "
+                                     "mu_d = 0.8 (its static peak mu_s = 0.9 is not modelled by the discrete solvers)")
     params: ControllerParams = field(ControllerParams())
 
     def check(self):
+        if 0.0 < self.foot_friction < FOOT_FRICTION_RANGE[0]:
+            raise ScenarioError(f"foot_friction = {self.foot_friction} is out of range: allowed 0 (as built) or "
+                                f"[{FOOT_FRICTION_RANGE[0]}, {FOOT_FRICTION_RANGE[1]}]")
         check_contact_solver(self.contact_solver)
         if 0.0 < self.late_swing_horizon_s < FREEZE_BELOW:
             raise ScenarioError(f"late_swing_horizon_s = {self.late_swing_horizon_s} is out of range: allowed 0 (off) or "
@@ -208,7 +227,10 @@ def build_options(scn: WalkScenario) -> dict:
                 heading_band=float(np.radians(scn.heading_band_deg)), heading_target=float(np.radians(scn.heading_target_deg)),
                 late_swing_horizon=scn.late_swing_horizon_s, step_timing_min=scn.step_timing_min_s,
                 step_timing_band=(scn.step_timing_lo_m, scn.step_timing_hi_m), heading_law=scn.heading_law,
-                heading_gain=scn.heading_gain, heading_rate_gain=scn.heading_rate_gain, heading_rate_tau=scn.heading_rate_tau_s)
+                heading_gain=scn.heading_gain, heading_rate_gain=scn.heading_rate_gain, heading_rate_tau=scn.heading_rate_tau_s,
+                balance_frame=scn.balance_frame, balance_frame_tau=scn.balance_frame_tau_s,
+                balance_frame_max_yaw_deg=scn.balance_frame_max_yaw_deg,
+                foot_friction=scn.foot_friction or None)
 
 
 def initial_options(scn: WalkScenario) -> dict:

@@ -110,13 +110,17 @@ class BalanceControl(LeafSystem):
         period: update period [s].
         params: p1..p53 (default the optimised set).
         initial_targets: filter state at t = 0 (default ``(init_angle_sag, init_angle_lat)``).
+        frame: the law in a balance frame (:mod:`walker.sensors.balance_frame`, an extension): an input
+            ``frame_yaw`` (1, δ [rad]) and the leg direction turned into the hips'
+            (:func:`walker.sensors.balance_frame.rotated_filter_inputs`); ``body_sensors`` is then the
+            frame's ``balance_sensors``.
 
     Output ``target`` (24): :func:`swing_targets` of the filter state. Direct feedthrough
     from ``left_stance`` and ``early`` (which leg, which sign, knee and ankle targets switch
     at once, as in the original) but not from ``body_sensors`` (they act through the filter).
     """
 
-    def __init__(self, period: float = 5e-4, params=None, initial_targets=None):
+    def __init__(self, period: float = 5e-4, params=None, initial_targets=None, frame: bool = False):
         super().__init__()
         self.period = float(period)
         self._p = np.array(reflex_parameters() if params is None else params, dtype=float)
@@ -126,6 +130,8 @@ class BalanceControl(LeafSystem):
         self.body_sensors_port = self.DeclareVectorInputPort("body_sensors", N_BODY)
         self.left_stance_port = self.DeclareVectorInputPort("left_stance", 1)
         self.early_port = self.DeclareVectorInputPort("early", 1)
+        # the balance law's frame (walker.sensors.balance_frame, an extension): the hips' yaw against it
+        self.frame_yaw_port = self.DeclareVectorInputPort("frame_yaw", 1) if frame else None
         self._state_index = self.DeclareDiscreteState(np.asarray(initial_targets, float))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._DoUpdate)
         self.target_port = self.DeclareVectorOutputPort(
@@ -139,8 +145,13 @@ class BalanceControl(LeafSystem):
     def _DoUpdate(self, context, discrete_state):
         left_stance, early = self._flags(context)
         x = context.get_discrete_state(self._state_index).get_value()
-        discrete_state.get_mutable_vector(self._state_index).SetFromVector(
-            _balance_step(x, self._a, self.body_sensors_port.Eval(context), left_stance, early, self._p))
+        if self.frame_yaw_port is not None:
+            from ..sensors.balance_frame import rotated_balance_step
+            new = rotated_balance_step(x, self._a, self.body_sensors_port.Eval(context), left_stance, early, self._p,
+                                       float(self.frame_yaw_port.Eval(context)[0]))
+        else:
+            new = _balance_step(x, self._a, self.body_sensors_port.Eval(context), left_stance, early, self._p)
+        discrete_state.get_mutable_vector(self._state_index).SetFromVector(new)
 
     def _CalcTarget(self, context, output):
         x = context.get_discrete_state(self._state_index).get_value()
