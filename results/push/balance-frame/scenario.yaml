@@ -1,0 +1,98 @@
+walk:
+  duration_s: 20.0
+  period_s: 0.001
+  contact_solver: sap
+  controller: fused
+  ground: half_space
+  force_distribution: as_built
+  force_distribution_iterations: 0
+  reflex_udot_start: zero
+  muscle_substeps: 0
+  state_estimate_start: as_built
+  reflex_filters: as_built
+  step_duration_s: 0.5477554645732351
+  double_support_s: 0.03666769383541583
+  initial_speed_m_s: 1.3
+  steady_after_s: 4.0
+  log_period_s: 0.001
+  replay_fps: 50.0
+  human_reference: fukuchi2018
+  heading_offset_rad: 0.0
+  heading_band_deg: 5.0
+  heading_target_deg: 0.0
+  balance_frame: limited_hips
+  balance_frame_tau_s: 1.0
+  balance_frame_max_yaw_deg: 20.0
+  foot_friction: 0.0
+  params:
+    S0_HFL: 0.000466988281946
+    S0_GLU: 0.00466883690863
+    S0_HAM: 0.041277347641782
+    S0_RF: 0.000164962915229
+    S0_VAS: 0.060635070766417
+    S0_BFSH: 0.002287271574592
+    S0_GAS: 0.005735783172162
+    S0_SOL: 0.002112937585666
+    S0_TA: 0.009377630083262
+    G_GLU: 0.000284465532182668
+    G_VAS: 0.000778987977161135
+    G_SOL: 0.000270358298897194
+    G_HAM: 8.9277706753e-05
+    loff_BFSH_VAS: 1.845748566401275
+    K_BFSH_VAS: 0.082456492647579
+    loff_BFSH: 0.783773696247458
+    K_BFSH: 1.169770204813124
+    G_GAS: 0.001420038692239
+    kp_HFL: 0.16613692077019332
+    kd_HFL: 0.14590566563913004
+    kp_GLU: 0.45155526041757793
+    kd_GLU: 0.14015737825928987
+    k_HAM_GLU: 1.2668925405327383
+    loff_TA: 0.144232954682183
+    K_TA: -0.136101612968966
+    G_SOL_TA: 0.00023920406453
+    S0_HAB: 0.005061548668064
+    S0_HAD: 0.001880952131348
+    G_HAB: 7.3220761435e-05
+    kp_HAB: 3.562773360693282
+    kd_HAB: 0.627534849109971
+    kp_HAD: 0.357091904724399
+    kd_HAD: 0.113432802906987
+    c_HAB_sw: 1.295007406594453
+    c_HAD_sw: 0.006093266691444
+    c_HFL_from_swGLU: 0.044768140516679
+    c_HFL_from_swHAM: 0.012115370232484
+    c_GLU_from_swHFL: 0.019844772128168
+    c_GLU_from_swRF: 0.057719336660499
+    c_HAM_from_M4GLU: 1.303837761265876
+    theta0: -0.1206704406588589
+    cd_early: 0.47559851609367
+    cv_early: 0.15300068630480793
+    cd_lat_early: 0.16725771995733246
+    cv_lat_early: 0.3088571015976538
+    cd_late: 0.2903371524851863
+    cv_late: 0.24241000661797907
+    cd_lat_late: 0.0016493235894250967
+    cv_lat_late: 0.42923338809912415
+    swh_early: 0.47472176885524786
+    swk_early: 2.1408889273777105
+    swh_late: -0.2596177729373992
+    swk_late: 3.0622825905466313
+walk_in_s: 8.0
+onsets: 4
+onset_spacing_steps: 3
+first_leg: left
+pulse_s: 0.2
+directions: [forward, backward, medial, lateral]
+start_force_N: 50.0
+coarse_step_N: 50.0
+fine_step_N: 5.0
+max_force_N: 1000.0
+forces_N: [100.0, 150.0]
+survive_s: 4.0
+reference_steps: 8
+recovery_sd: 3.0
+recovery_length_m: 0.03
+recovery_width_m: 0.03
+recovery_speed_m_s: 0.05
+recovery_hold_steps: 2
