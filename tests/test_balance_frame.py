@@ -112,7 +112,7 @@ def test_the_leg_direction_is_turned_into_the_hips_by_their_yaw():
     straight ahead (φ_lat = 0) is, for the hips, turned to the right by atan(tan φ_sag sin δ), and its forward part
     shrinks to tan φ_sag cos δ."""
     from walker.model.params import reflex_parameters
-    from walker.supraspinal.balance import balance_filter_inputs, balance_gains
+    from walker.supraspinal.balance import balance_filter_inputs, balance_gains, rotated_filter_inputs
     from walker.sensors.layout import TRUNK_ROT_LAT, TRUNK_ROT_SAG
 
     p = np.asarray(reflex_parameters(), float)
@@ -120,7 +120,7 @@ def test_the_leg_direction_is_turned_into_the_hips_by_their_yaw():
     s[D_LEFT], s[D_LEFT + 2], s[V_HEADING], s[V_HEADING + 2] = -0.12, 0.07, 1.25, 0.2
     s[TRUNK_ROT_SAG], s[TRUNK_ROT_LAT] = -0.05, 0.02
     for early in (True, False):
-        a = BF.rotated_filter_inputs(s, True, early, p, 0.0)
+        a = rotated_filter_inputs(s, True, early, p, 0.0)
         b = balance_filter_inputs(s, True, early, p)
         np.testing.assert_allclose(a, b, atol=1e-12)
         cd, cv, cd_lat, cv_lat, swh, _ = balance_gains(early, p)
@@ -128,7 +128,7 @@ def test_the_leg_direction_is_turned_into_the_hips_by_their_yaw():
         straight[V_HEADING + 2], straight[D_LEFT + 2] = 0.0, 0.0
         phi_sag = swh + cv * straight[V_HEADING] - cd * straight[D_LEFT]
         for delta in (-0.4, 0.3):
-            u_hp, u_hr = BF.rotated_filter_inputs(straight, True, early, p, delta)
+            u_hp, u_hr = rotated_filter_inputs(straight, True, early, p, delta)
             assert u_hr - s[TRUNK_ROT_LAT] == pytest.approx(math.atan(math.tan(phi_sag) * math.sin(delta)), abs=1e-12)
             assert math.pi - (u_hp - s[TRUNK_ROT_SAG]) == pytest.approx(math.atan(math.tan(phi_sag) * math.cos(delta)),
                                                                          abs=1e-12)

@@ -95,7 +95,7 @@ from .sensors.vestibular import RATE_TAU, SENSOR_TAU, Vestibular, raw_sensors
 from .spinal.stance_reflexes import ROW_SIZE, DelayedStanceReflexes, _delayed_stimulation, _push_sensors
 from .spinal.stretch_reflex import S_SW_MAX, S_SW_MIN, StretchReflex, _reflex_filter_step, _reflex_output
 from .supraspinal import minjerk
-from .supraspinal.balance import BalanceControl, _balance_step, swing_targets
+from .supraspinal.balance import BalanceControl, _balance_step, rotated_balance_step, swing_targets
 from .supraspinal.obstacle import OVERRIDE_SIZE, apply_override, check_override
 from .supraspinal.heading import (HEADING_SLOT, initial_heading, LAWS as HEADING_LAWS, LEFT_TURN_LATERAL, YAW_RATE_SLOT, HeadingControl,
                                   apply_heading_offset, heading_offset, heading_rate, proportional_offset)
@@ -399,8 +399,8 @@ def fused_update_into(cn, t, c, w, vdot_plant, cf, ci):
     # balance control target filters (input: filtered body sensors = LPF state)
     if fc[F_BFRAME_MODE] > 0.5:  # the law reads d and v in the balance frame (walker.sensors.balance_frame)
         sb = balance_frame.balance_sensors(c[C_BODY:C_BODY + N_BODY], c[C_BFRAME:C_BFRAME + balance_frame.STATE_SIZE])
-        cn[C_BAL:C_BAL + 2] = balance_frame.rotated_balance_step(c[C_BAL:C_BAL + 2], fc[F_A_BAL], sb, left, early, p,
-                                                                 w[W_BFRAME + balance_frame.RAW_SIZE - 1])
+        cn[C_BAL:C_BAL + 2] = rotated_balance_step(c[C_BAL:C_BAL + 2], fc[F_A_BAL], sb, left, early, p,
+                                                   w[W_BFRAME + balance_frame.RAW_SIZE - 1])
         cn[C_BFRAME:C_BFRAME + balance_frame.STATE_SIZE] = balance_frame.frame_step(
             c[C_BFRAME:C_BFRAME + balance_frame.STATE_SIZE], w[W_BFRAME:W_BFRAME + balance_frame.RAW_SIZE], fc[F_A_BFRAME],
             fc[F_A_SEN])

@@ -56,9 +56,9 @@ from pydrake.systems.framework import LeafSystem
 from ..body.kinematics import FOOT_ROWS, THIGH_ROWS, chain_kinematics, mat_vec
 from ..body.plant import R_WM
 from ..model.params import mat_file
-from .filters import lowpass_coefficient  # noqa: F401 (also used by the tests)
-from ..supraspinal.balance import balance_gains
-from .layout import D_LEFT, D_RIGHT, N_BODY, TRUNK_ROT_LAT, TRUNK_ROT_SAG, V_HEADING
+from .filters import lowpass_coefficient
+from .layout import D_LEFT, D_RIGHT, N_BODY, V_HEADING
+from .vestibular import SENSOR_TAU
 
 #: the choices of the scenario field ``balance_frame`` (index = the kernels' mode code)
 BALANCE_FRAMES = ("hips", "com_velocity", "filtered_hips", "limited_hips")
@@ -164,41 +164,6 @@ def balance_sensors(body13, s):
 
 
 @njit(cache=True)
-def rotated_filter_inputs(sensors13, left_stance, early, p, delta):
-    r"""The law's target-filter inputs with the leg direction turned from the balance frame into the hips'.
-
-    The law (MODEL_SPEC §6.3, gains of :func:`walker.supraspinal.balance.balance_gains`) gives the swing
-    leg's sagittal and lateral angles φ̃_sag, φ̃_lat in the balance frame (``sensors13`` = its
-    :func:`balance_sensors`); the horizontal leg direction per unit height, ``(tan φ̃_sag, tan φ̃_lat)``,
-    is expressed in the hips' axes, which are yawed LEFT by δ against the frame:
-
-    .. math::
-
-        X_h = X\cos\delta - Z\sin\delta,\quad Z_h = X\sin\delta + Z\cos\delta,\qquad
-        u_{HP} = \pi - rctan X_h + \mathrm{TrunkRot_{sag}},\quad u_{HR} = rctan Z_h + \mathrm{TrunkRot_{lat}}
-
-    (δ = 0 gives :func:`walker.supraspinal.balance.balance_filter_inputs` exactly up to rounding: the hip
-    joints act in the hips' frame, so a leg aimed straight along the travel direction is a diagonal
-    step for yawed hips).
-    """
-    cd, cv, cd_lat, cv_lat, swh, _ = balance_gains(early, p)
-    d = D_LEFT if left_stance else D_RIGHT
-    phi_sag = swh + cv * sensors13[V_HEADING] + cd * (-sensors13[d])
-    phi_lat = 0.0 + cv_lat * sensors13[V_HEADING + 2] + cd_lat * (-sensors13[d + 2])
-    X, Z = math.tan(phi_sag), math.tan(phi_lat)
-    c, s = math.cos(delta), math.sin(delta)
-    Xh, Zh = X * c - Z * s, X * s + Z * c
-    return math.pi - math.atan(Xh) + sensors13[TRUNK_ROT_SAG], math.atan(Zh) + sensors13[TRUNK_ROT_LAT]
-
-
-@njit(cache=True)
-def rotated_balance_step(x, a, sensors13, left_stance, early, p, delta):
-    """The two τ = 0.1 s target filters one period on with :func:`rotated_filter_inputs`."""
-    u_hp, u_hr = rotated_filter_inputs(sensors13, left_stance, early, p, delta)
-    return np.array([a * x[0] + (1.0 - a) * u_hp, a * x[1] + (1.0 - a) * u_hr])
-
-
-@njit(cache=True)
 def frame_raw_of_state(mode, max_yaw, s, x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB, R_MW):
     """:func:`frame_raw` of plant state ``x`` (compiled kinematics, model axes ``R_MW``)."""
     R, p, v, w = chain_kinematics(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB)
@@ -223,7 +188,8 @@ class BalanceFrame(LeafSystem):
     filtered vector); outputs ``balance_sensors`` (13): ``body_sensors`` with d_L, d_R and v (x, z)
     in the balance frame (:func:`balance_sensors`, direct feedthrough from ``body_sensors`` only), and
     ``frame_yaw`` (1): δ, the hips' yaw against the frame [rad] (:func:`frame_raw`, feedthrough from
-    ``state``), which :class:`walker.supraspinal.balance.BalanceControl` (``frame=True``) turns the leg by.
+    ``state``), which :class:`walker.supraspinal.balance.BalanceControl` (``frame=True``) turns the leg by
+    (:func:`walker.supraspinal.balance.rotated_filter_inputs`).
     Discrete state (8) advanced every ``period`` by :func:`frame_step` of :func:`frame_raw`.
     """
 
@@ -237,7 +203,6 @@ class BalanceFrame(LeafSystem):
         self.tau = check_frame_tau(tau)
         self.max_yaw = math.radians(check_max_yaw(max_yaw_deg))
         self.a_frame = lowpass_coefficient(self.tau, self.period)
-        from .vestibular import SENSOR_TAU
         self.a_sensor = lowpass_coefficient(SENSOR_TAU, self.period)
         self._chain = body.chain_constants()
         self._R_MW = np.ascontiguousarray(R_WM.matrix().T)

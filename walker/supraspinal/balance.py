@@ -92,6 +92,42 @@ def _balance_step(x, a, sensors13, left_stance, early, p):
     return np.array([a * x[0] + (1.0 - a) * u_hp, a * x[1] + (1.0 - a) * u_hr])
 
 
+@njit(cache=True)
+def rotated_filter_inputs(sensors13, left_stance, early, p, delta):
+    r"""The law's target-filter inputs with the leg direction turned from the balance frame into the hips'.
+
+    The law (MODEL_SPEC §6.3, gains of :func:`balance_gains`) gives the swing
+    leg's sagittal and lateral angles φ̃_sag, φ̃_lat in the balance frame (``sensors13`` = its
+    :func:`walker.sensors.balance_frame.balance_sensors`; :mod:`walker.sensors.balance_frame`); the horizontal leg direction per unit height, ``(tan φ̃_sag, tan φ̃_lat)``,
+    is expressed in the hips' axes, which are yawed LEFT by δ against the frame:
+
+    .. math::
+
+        X_h = X\cos\delta - Z\sin\delta,\quad Z_h = X\sin\delta + Z\cos\delta,\qquad
+        u_{HP} = \pi - rctan X_h + \mathrm{TrunkRot_{sag}},\quad u_{HR} = rctan Z_h + \mathrm{TrunkRot_{lat}}
+
+    (δ = 0 gives :func:`balance_filter_inputs` exactly up to rounding: the hip
+    joints act in the hips' frame, so a leg aimed straight along the travel direction is a diagonal
+    step for yawed hips).
+    """
+    cd, cv, cd_lat, cv_lat, swh, _ = balance_gains(early, p)
+    d = D_LEFT if left_stance else D_RIGHT
+    phi_sag = swh + cv * sensors13[V_HEADING] + cd * (-sensors13[d])
+    phi_lat = 0.0 + cv_lat * sensors13[V_HEADING + 2] + cd_lat * (-sensors13[d + 2])
+    X, Z = math.tan(phi_sag), math.tan(phi_lat)
+    c, s = math.cos(delta), math.sin(delta)
+    Xh, Zh = X * c - Z * s, X * s + Z * c
+    return math.pi - math.atan(Xh) + sensors13[TRUNK_ROT_SAG], math.atan(Zh) + sensors13[TRUNK_ROT_LAT]
+
+
+@njit(cache=True)
+def rotated_balance_step(x, a, sensors13, left_stance, early, p, delta):
+    """The two τ = 0.1 s target filters one period on with :func:`rotated_filter_inputs`."""
+    u_hp, u_hr = rotated_filter_inputs(sensors13, left_stance, early, p, delta)
+    return np.array([a * x[0] + (1.0 - a) * u_hp, a * x[1] + (1.0 - a) * u_hr])
+
+
+
 class BalanceControl(LeafSystem):
     r"""Foot-placement balance law and swing-leg targets (MODEL_SPEC §6.2–6.3).
 
@@ -112,7 +148,7 @@ class BalanceControl(LeafSystem):
         initial_targets: filter state at t = 0 (default ``(init_angle_sag, init_angle_lat)``).
         frame: the law in a balance frame (:mod:`walker.sensors.balance_frame`, an extension): an input
             ``frame_yaw`` (1, δ [rad]) and the leg direction turned into the hips'
-            (:func:`walker.sensors.balance_frame.rotated_filter_inputs`); ``body_sensors`` is then the
+            (:func:`rotated_filter_inputs`); ``body_sensors`` is then the
             frame's ``balance_sensors``.
 
     Output ``target`` (24): :func:`swing_targets` of the filter state. Direct feedthrough
@@ -146,7 +182,6 @@ class BalanceControl(LeafSystem):
         left_stance, early = self._flags(context)
         x = context.get_discrete_state(self._state_index).get_value()
         if self.frame_yaw_port is not None:
-            from ..sensors.balance_frame import rotated_balance_step
             new = rotated_balance_step(x, self._a, self.body_sensors_port.Eval(context), left_stance, early, self._p,
                                        float(self.frame_yaw_port.Eval(context)[0]))
         else:
