@@ -225,7 +225,9 @@ def fused_signals_into(w, xp, c, cf, ci):
     One compiled function per path, writing into Drake's own output vector: every further level of
     compiled calls would repeat the optimisation of the whole call tree at compile time, and a
     returned array costs numba's boxing (~1 µs) at every call. The constants are sliced at
-    fixed offsets (:data:`FLOAT_BLOCKS`, :data:`INT_BLOCKS`).
+    fixed offsets (:data:`FLOAT_BLOCKS`, :data:`INT_BLOCKS`). Copies into ``w`` are explicit loops,
+    not slice assignments ``w[i:j] = a``: numba builds shape checks and their error messages for
+    each slice assignment, about a fifth of the first run's compile time in these kernels.
     """
     fc, ic, qj, vj = cf[O_FC:O_FC + N_FC], ci[J_IC:J_IC + N_IC], ci[J_QJ:J_QJ + _NJ], ci[J_VJ:J_VJ + _NJ]
     iq, iv, q_index = ci[J_CHAIN], ci[J_CHAIN + 1], ci[J_QINDEX:J_QINDEX + _NJ]
@@ -242,13 +244,15 @@ def fused_signals_into(w, xp, c, cf, ci):
     h_mus, K_l_mus = cf[O_MUS], cf[O_MUS + 1]
     q_min, q_max, backs, p = cf[O_QMIN:O_QMIN + _NJ], cf[O_QMAX:O_QMAX + _NJ], ci[J_BACKS:J_BACKS + 4], cf[O_P:O_P + 53]
     nq = ic[I_NQ]
-    w[:] = 0.0
+    for i in range(w.shape[0]):
+        w[i] = 0.0
     # joint_state (MatrixGain selection)
     js = np.empty(2 * _NJ)
     for k in range(_NJ):
         js[k] = xp[qj[k]]
         js[_NJ + k] = xp[nq + vj[k]]
-    w[W_JS:W_JS + 2 * _NJ] = js
+    for i in range(2 * _NJ):
+        w[W_JS + i] = js[i]
     # Vestibular.raw_sensors and ContactSensor.contact (one forward kinematics: both read the plant state)
     R, pp, v, om = chain_kinematics(xp, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB)
     R_MT = np.empty((3, 3))
@@ -256,21 +260,26 @@ def fused_signals_into(w, xp, c, cf, ci):
     (hl, hr), (al, ar) = THIGH_ROWS, _FOOT_ROWS
     raw_ = raw_sensors(mat_vec(R_MW, pp[0]), mat_vec(R_MW, v), mat_vec(R_MW, om), R_MT, mat_vec(R_MW, pp[hl]), mat_vec(R_MW, pp[hr]),
                        mat_vec(R_MW, pp[al]), mat_vec(R_MW, pp[ar]))
-    w[W_RAW:W_RAW + N_BODY_RAW + N_WORLD] = raw_
+    for i in range(N_BODY_RAW + N_WORLD):
+        w[W_RAW + i] = raw_[i]
     heights = sphere_heights_kernel(R[al], pp[al], R[ar], pp[ar], points, fc[F_GROUND])
     contact = contact_flags_of(heights, fc[F_RADIUS])
-    w[W_CONTACT:W_CONTACT + 2] = contact
+    for i in range(2):
+        w[W_CONTACT + i] = contact[i]
     # the balance law's frame (walker.sensors.balance_frame; off = mode 0, the hips' heading frame)
     if fc[F_BFRAME_MODE] > 0.5:
-        w[W_BFRAME:W_BFRAME + balance_frame.RAW_SIZE] = balance_frame.frame_raw(
+        fr = balance_frame.frame_raw(
             int(fc[F_BFRAME_MODE] + 0.5), fc[F_BFRAME_MAX_YAW], c[C_BFRAME], c[C_BFRAME + 1], mat_vec(R_MW, pp[0]), mat_vec(R_MW, v),
             mat_vec(R_MW, pp[hl]), mat_vec(R_MW, pp[hr]), mat_vec(R_MW, pp[al]), mat_vec(R_MW, pp[ar]))
+        for i in range(balance_frame.RAW_SIZE):
+            w[W_BFRAME + i] = fr[i]
     # DER_0.015 output y = C x + D u (C = −1/τ, D = 1/τ)
     cinv = fc[F_CINV_DER]
     for i in range(2):
         w[W_RATE + i] = (-cinv) * c[C_DER + i] + cinv * raw_[9 + i]
     # filtered sensors: LPF outputs = states
-    w[W_BODY:W_BODY + N_BODY] = c[C_BODY:C_BODY + N_BODY]
+    for i in range(N_BODY):
+        w[W_BODY + i] = c[C_BODY + i]
     # gait state machine outputs
     s = int(c[C_FSM] + 0.5)
     left = s < 2
@@ -295,19 +304,24 @@ def fused_signals_into(w, xp, c, cf, ci):
         else:
             delta = heading_offset(psi, fc[F_HEAD_DESIRED], fc[F_HEAD_OFFSET], fc[F_HEAD_BAND])
         tgt = apply_heading_offset(tgt, delta, left, fc[F_HEAD_SIGN])
-    w[W_TARGET:W_TARGET + 3 * _NJ] = tgt
+    for i in range(3 * _NJ):
+        w[W_TARGET + i] = tgt[i]
     # obstacle avoidance: eq. (24) targets in scheduled early swings (ObstacleTargetOverride; off = phase ids -1)
     apply_override(w[W_TARGET:W_TARGET + 3 * _NJ], c[C_FSM + 2], left, early, cf[O_OBST:O_OBST + OVERRIDE_SIZE])
     # planner output (state)
     dacc = c[C_DACC:C_DACC + _NJ]
-    w[W_DACC:W_DACC + _NJ] = dacc
+    for i in range(_NJ):
+        w[W_DACC + i] = dacc[i]
     # musculoskeletal geometry and muscle signals
     geo = geometry_outputs(js)
-    w[W_GEO:W_GEO + GEOMETRY_SIZE] = geo
+    for i in range(GEOMETRY_SIZE):
+        w[W_GEO + i] = geo[i]
     l_mtu = geo[:_NM]
     msig = _bank_signals(c[C_MUS:C_MUS + 2 * _NM], l_mtu)
-    w[W_MSIG:W_MSIG + 5 * _NM] = msig
-    w[W_FORCE:W_FORCE + _NM] = msig[:_NM]
+    for i in range(5 * _NM):
+        w[W_MSIG + i] = msig[i]
+    for i in range(_NM):
+        w[W_FORCE + i] = msig[i]
     # inverse dynamics on the state estimate, base = world sensors
     xc = xc0.copy()
     vdot = np.zeros(xc0.shape[0])
@@ -315,37 +329,46 @@ def fused_signals_into(w, xp, c, cf, ci):
     _scatter_joints(xc, vdot, c[C_EST:C_EST + 2 * _NJ], dacc, cqi, cxvi, cvi)
     tau_d = leg_inverse_dynamics(xc, dacc, ic[I_RIQ], ic[I_RIV], rnea_qi, rnea_qd, rR_PF, rp_PF, raxes, rR_MB,
                                  rp_MB, rmass, rcom, rI, ra_trunk)
-    w[W_TAUD:W_TAUD + _NJ] = tau_d
+    for i in range(_NJ):
+        w[W_TAUD + i] = tau_d[i]
     # force distribution, inverse muscle model
     Rm = geo[2 * _NM:].reshape((_NJ, _NM))
     F_des = distribute_forces(tau_d, Rm, ic[I_ITER])
-    w[W_FDES:W_FDES + _NM] = F_des
+    for i in range(_NM):
+        w[W_FDES + i] = F_des[i]
     S_des, u = _inverse_muscle(F_des, msig[_NM:2 * _NM], msig[2 * _NM:3 * _NM], msig[4 * _NM:],
                                F_max, fc[F_FLOOR], h_mus, K_l_mus)
-    w[W_SDES:W_SDES + _NM] = S_des
-    w[W_U:W_U + _NM] = u
+    for i in range(_NM):
+        w[W_SDES + i] = S_des[i]
+        w[W_U + i] = u[i]
     # stretch reflex output (feedthrough from u)
     S_sw = _reflex_output(c[C_REFL:C_REFL + 4 * _NM], u, fc[F_REFL_TAU], fc[F_KL], fc[F_KV], fc[F_HH], S_SW_MIN, S_SW_MAX)
-    w[W_SSW:W_SSW + _NM] = S_sw
+    for i in range(_NM):
+        w[W_SSW + i] = S_sw[i]
     # stance reflexes (ring buffers + undelayed contralateral swing stimulation)
     nb = (c.shape[0] - C_STANCE) // 2
     st_l = _delayed_stimulation(c[C_STANCE:C_STANCE + nb], backs, S_sw, _NL, p)
     st_r = _delayed_stimulation(c[C_STANCE + nb:C_STANCE + 2 * nb], backs, S_sw, 0, p)
-    w[W_SSTL:W_SSTL + _NL] = st_l
-    w[W_SSTR:W_SSTR + _NL] = st_r
+    for i in range(_NL):
+        w[W_SSTL + i] = st_l[i]
+        w[W_SSTR + i] = st_r[i]
     # leg selector
     S = S_sw.copy()
     both = trailing > 0.5
     if left or both:
-        S[:_NL] = st_l
+        for i in range(_NL):
+            S[i] = st_l[i]
     if not left or both:
-        S[_NL:] = st_r
-    w[W_STIM:W_STIM + _NM] = S
+        for i in range(_NL):
+            S[_NL + i] = st_r[i]
+    for i in range(_NM):
+        w[W_STIM + i] = S[i]
     # muscle torques + joint limits (Adder) -> generalized force (MatrixGain)
     tau_m = _torque_of(geo[2 * _NM:], msig[:_NM])
     tau_l = _joint_limit_kernel(js[:_NJ], js[_NJ:], q_min, q_max, fc[F_LIM_K], fc[F_LIM_W])
-    w[W_TAUM:W_TAUM + _NJ] = tau_m
-    w[W_TAUL:W_TAUL + _NJ] = tau_l
+    for i in range(_NJ):
+        w[W_TAUM + i] = tau_m[i]
+        w[W_TAUL + i] = tau_l[i]
     for k in range(_NJ):
         t_k = tau_m[k] + tau_l[k]
         w[W_TAU + k] = t_k
@@ -360,7 +383,8 @@ def fused_update_into(cn, t, c, w, vdot_plant, cf, ci):
     fc, ic, vj = cf[O_FC:O_FC + N_FC], ci[J_IC:J_IC + N_IC], ci[J_VJ:J_VJ + _NJ]
     backs, p = ci[J_BACKS:J_BACKS + 4], cf[O_P:O_P + 53]
     inv_lopt_l, inv_lopt_r = cf[O_LOPTL:O_LOPTL + _NL], cf[O_LOPTR:O_LOPTR + _NL]
-    cn[:] = c
+    for i in range(c.shape[0]):
+        cn[i] = c[i]
     h = fc[F_H]
     # state estimate LPF (u = joint_state)
     a, b = fc[F_A_EST], fc[F_B_EST]
@@ -399,13 +423,17 @@ def fused_update_into(cn, t, c, w, vdot_plant, cf, ci):
     # balance control target filters (input: filtered body sensors = LPF state)
     if fc[F_BFRAME_MODE] > 0.5:  # the law reads d and v in the balance frame (walker.sensors.balance_frame)
         sb = balance_frame.balance_sensors(c[C_BODY:C_BODY + N_BODY], c[C_BFRAME:C_BFRAME + balance_frame.STATE_SIZE])
-        cn[C_BAL:C_BAL + 2] = rotated_balance_step(c[C_BAL:C_BAL + 2], fc[F_A_BAL], sb, left, early, p,
-                                                   w[W_BFRAME + balance_frame.RAW_SIZE - 1])
-        cn[C_BFRAME:C_BFRAME + balance_frame.STATE_SIZE] = balance_frame.frame_step(
+        bal = rotated_balance_step(c[C_BAL:C_BAL + 2], fc[F_A_BAL], sb, left, early, p,
+                                   w[W_BFRAME + balance_frame.RAW_SIZE - 1])
+        fs = balance_frame.frame_step(
             c[C_BFRAME:C_BFRAME + balance_frame.STATE_SIZE], w[W_BFRAME:W_BFRAME + balance_frame.RAW_SIZE], fc[F_A_BFRAME],
             fc[F_A_SEN])
+        for i in range(balance_frame.STATE_SIZE):
+            cn[C_BFRAME + i] = fs[i]
     else:
-        cn[C_BAL:C_BAL + 2] = _balance_step(c[C_BAL:C_BAL + 2], fc[F_A_BAL], c[C_BODY:C_BODY + N_BODY], left, early, p)
+        bal = _balance_step(c[C_BAL:C_BAL + 2], fc[F_A_BAL], c[C_BODY:C_BODY + N_BODY], left, early, p)
+    for i in range(2):
+        cn[C_BAL + i] = bal[i]
     # planner (q̈ = MatrixGain selection of the plant's generalized acceleration)
     qdd = np.empty(_NJ)
     for k in range(_NJ):
@@ -413,25 +441,31 @@ def fused_update_into(cn, t, c, w, vdot_plant, cf, ci):
     s_plan, acc = minjerk.planner_step(c[C_PLAN:C_PLAN + minjerk.STATE_SIZE], w[W_JS:W_JS + 2 * _NJ], qdd,
                                        w[W_TARGET:W_TARGET + 3 * _NJ], w[W_PHASE], w[W_PHASE + 1], h, fc[F_FREEZE],
                                        w[W_MASK:W_MASK + _NJ], fc[F_ACC_LIMIT], 0.0 if early else fc[F_PLAN_HORIZON])
-    cn[C_PLAN:C_PLAN + minjerk.STATE_SIZE] = s_plan
-    cn[C_DACC:C_DACC + _NJ] = acc
+    for i in range(minjerk.STATE_SIZE):
+        cn[C_PLAN + i] = s_plan[i]
+    for i in range(_NJ):
+        cn[C_DACC + i] = acc[i]
     # stretch reflex filters
-    cn[C_REFL:C_REFL + 4 * _NM] = _reflex_filter_step(c[C_REFL:C_REFL + 4 * _NM], w[W_U:W_U + _NM],
-                                                      w[_M_LCE:_M_LCE + _NM], w[_M_VCE:_M_VCE + _NM],
-                                                      fc[F_A_REFL])
+    refl = _reflex_filter_step(c[C_REFL:C_REFL + 4 * _NM], w[W_U:W_U + _NM], w[_M_LCE:_M_LCE + _NM],
+                               w[_M_VCE:_M_VCE + _NM], fc[F_A_REFL])
+    for i in range(4 * _NM):
+        cn[C_REFL + i] = refl[i]
     # stance ring buffers (empty row at t = 0)
     nb = (c.shape[0] - C_STANCE) // 2
     F = w[_M_F:_M_F + _NM]
     l_ce = w[_M_LCE:_M_LCE + _NM]
     body = c[C_BODY:C_BODY + N_BODY]
     empty = t < 0.5 * h
-    cn[C_STANCE:C_STANCE + nb] = _push_sensors(c[C_STANCE:C_STANCE + nb], F, l_ce, body, 0, inv_lopt_l, -1.0, empty)
-    cn[C_STANCE + nb:C_STANCE + 2 * nb] = _push_sensors(c[C_STANCE + nb:C_STANCE + 2 * nb], F, l_ce, body, _NL,
-                                                        inv_lopt_r, 1.0, empty)
+    ring_l = _push_sensors(c[C_STANCE:C_STANCE + nb], F, l_ce, body, 0, inv_lopt_l, -1.0, empty)
+    ring_r = _push_sensors(c[C_STANCE + nb:C_STANCE + 2 * nb], F, l_ce, body, _NL, inv_lopt_r, 1.0, empty)
+    for i in range(nb):
+        cn[C_STANCE + i] = ring_l[i]
+        cn[C_STANCE + nb + i] = ring_r[i]
     # muscles
-    cn[C_MUS:C_MUS + 2 * _NM] = _muscle_state_step(c[C_MUS:C_MUS + 2 * _NM], w[W_STIM:W_STIM + _NM],
-                                                   w[_G_LMTU:_G_LMTU + _NM], w[_G_VMTU:_G_VMTU + _NM], h,
-                                                   ic[I_SUBSTEPS])
+    mus = _muscle_state_step(c[C_MUS:C_MUS + 2 * _NM], w[W_STIM:W_STIM + _NM], w[_G_LMTU:_G_LMTU + _NM],
+                             w[_G_VMTU:_G_VMTU + _NM], h, ic[I_SUBSTEPS])
+    for i in range(2 * _NM):
+        cn[C_MUS + i] = mus[i]
     # direction control's turn-rate filter DER_tau (proportional law with tau > 0; u = the world sensors' heading)
     if fc[F_HEAD_OFFSET] > 0.0 and fc[F_HEAD_LAW] > 0.5 and fc[F_HEAD_CINV] > 0.0:
         cn[C_HEAD] = fc[F_HEAD_A] * c[C_HEAD] + fc[F_HEAD_B] * c[C_WORLD + HEADING_SLOT]

@@ -177,7 +177,10 @@ def chain_kinematics(x, iq, iv, q_index, R_PF, p_PF, axes, R_MB, p_MB):
     """
     R = np.empty((9, 3, 3))
     p = np.empty((9, 3))
-    R[0] = quaternion_rotation(x[iq], x[iq + 1], x[iq + 2], x[iq + 3])
+    R_T = quaternion_rotation(x[iq], x[iq + 1], x[iq + 2], x[iq + 3])
+    for i in range(3):
+        for j in range(3):
+            R[0, i, j] = R_T[i, j]
     p[0, 0], p[0, 1], p[0, 2] = x[iq + 4], x[iq + 5], x[iq + 6]
     R_WF = np.empty((3, 3))
     R_WM = np.empty((3, 3))

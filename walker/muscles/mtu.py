@@ -250,9 +250,15 @@ def geometry_outputs(joint_state):
     ``joint_state`` = [q8, q̇8]."""
     q, qd = joint_state[:N_JOINTS], joint_state[N_JOINTS:]
     out = np.empty(GEOMETRY_SIZE)
-    out[:N_MUSCLES] = mtu_lengths(q)
-    out[N_MUSCLES:2 * N_MUSCLES] = mtu_velocities(q, qd)
-    out[2 * N_MUSCLES:] = moment_arm_matrix(q).ravel()
+    l_mtu = mtu_lengths(q)
+    v_mtu = mtu_velocities(q, qd)
+    R = moment_arm_matrix(q)
+    for i in range(N_MUSCLES):  # explicit copies: numba's slice assignment costs seconds to compile
+        out[i] = l_mtu[i]
+        out[N_MUSCLES + i] = v_mtu[i]
+    for j in range(N_JOINTS):
+        for i in range(N_MUSCLES):
+            out[2 * N_MUSCLES + N_MUSCLES * j + i] = R[j, i]
     return out
 
 
@@ -597,7 +603,8 @@ def _bank_signals(x, l_mtu):
     n = l_mtu.shape[0]
     F, f_l, f_v, v_ce = muscle_outputs(x[:n], x[n:], l_mtu)
     out = np.empty(5 * n)
-    out[:n], out[n:2 * n], out[2 * n:3 * n], out[3 * n:4 * n], out[4 * n:] = F, f_l, f_v, v_ce, x[n:]
+    for i in range(n):
+        out[i], out[n + i], out[2 * n + i], out[3 * n + i], out[4 * n + i] = F[i], f_l[i], f_v[i], v_ce[i], x[n + i]
     return out
 
 
@@ -607,8 +614,9 @@ def _muscle_state_step(x, S, l_mtu, v_mtu, dt, n_sub):
     n = S.shape[0]
     A_next, l_next = muscle_step(x[:n], x[n:], S, l_mtu, v_mtu, dt, n_sub)
     out = np.empty(2 * n)
-    out[:n] = A_next
-    out[n:] = l_next
+    for i in range(n):
+        out[i] = A_next[i]
+        out[n + i] = l_next[i]
     return out
 
 

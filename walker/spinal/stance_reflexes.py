@@ -282,7 +282,8 @@ def _push_row(x, row):
     depth = (x.shape[0] - 1) // row.shape[0]
     k = int(x[0])
     n = row.shape[0]
-    x[1 + k * n:1 + (k + 1) * n] = row
+    for i in range(n):
+        x[1 + k * n + i] = row[i]
     x[0] = (k + 1) % depth
 
 

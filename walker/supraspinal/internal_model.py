@@ -107,7 +107,9 @@ def leg_inverse_dynamics(x, qdd8, iq, iv, q_index, qd_index, R_PF, p_PF, axes, R
     f = np.empty((4, 3))
     n = np.empty((4, 3))
     for leg in range(2):
-        Rs[0] = R0
+        for i in range(3):
+            for j in range(3):
+                Rs[0, i, j] = R0[i, j]
         pp = (x[iq + 4], x[iq + 5], x[iq + 6])
         wp = (x[iv], x[iv + 1], x[iv + 2])
         alp = (0.0, 0.0, 0.0)
