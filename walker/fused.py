@@ -144,6 +144,7 @@ SIGNAL_LAYOUT, SIGNAL_FIXED = _layout((
  W_U, W_SSW, W_SSTL, W_SSTR, W_TAUM, W_TAUL, W_TAU, W_PHASE, W_LEFT, W_EARLY, W_MASK, W_TRAIL, W_BFRAME) = (
     SIGNAL_LAYOUT[k][0] for k in SIGNAL_LAYOUT)
 W_GF = SIGNAL_FIXED  # generalized force (nv)
+assert W_SSTR == W_SSTL + N_MUSCLES_LEG  # the stance stimulations, left then right (one loop writes both)
 #: the logged signals of :func:`walker.diagrams.build_walker` besides ``plant_state``
 LOGGED = ("contact", "fsm_state", "target", "desired_acceleration", "stimulation", "muscle_force", "body_sensors")
 
@@ -347,11 +348,12 @@ def fused_signals_into(w, xp, c, cf, ci):
         w[W_SSW + i] = S_sw[i]
     # stance reflexes (ring buffers + undelayed contralateral swing stimulation)
     nb = (c.shape[0] - C_STANCE) // 2
-    st_l = _delayed_stimulation(c[C_STANCE:C_STANCE + nb], backs, S_sw, _NL, p)
-    st_r = _delayed_stimulation(c[C_STANCE + nb:C_STANCE + 2 * nb], backs, S_sw, 0, p)
-    for i in range(_NL):
-        w[W_SSTL + i] = st_l[i]
-        w[W_SSTR + i] = st_r[i]
+    for leg in range(2):  # left (0) reads the right leg's swing stimulation, right (1) the left's
+        # (a loop, not two calls with the constants 11 and 0: numba compiles a callee once per literal argument)
+        st = _delayed_stimulation(c[C_STANCE + leg * nb:C_STANCE + (leg + 1) * nb], backs, S_sw, (1 - leg) * _NL, p)
+        for i in range(_NL):
+            w[W_SSTL + leg * _NL + i] = st[i]
+    st_l, st_r = w[W_SSTL:W_SSTL + _NL], w[W_SSTR:W_SSTR + _NL]
     # leg selector
     S = S_sw.copy()
     both = trailing > 0.5
@@ -456,11 +458,11 @@ def fused_update_into(cn, t, c, w, vdot_plant, cf, ci):
     l_ce = w[_M_LCE:_M_LCE + _NM]
     body = c[C_BODY:C_BODY + N_BODY]
     empty = t < 0.5 * h
-    ring_l = _push_sensors(c[C_STANCE:C_STANCE + nb], F, l_ce, body, 0, inv_lopt_l, -1.0, empty)
-    ring_r = _push_sensors(c[C_STANCE + nb:C_STANCE + 2 * nb], F, l_ce, body, _NL, inv_lopt_r, 1.0, empty)
-    for i in range(nb):
-        cn[C_STANCE + i] = ring_l[i]
-        cn[C_STANCE + nb + i] = ring_r[i]
+    for leg in range(2):  # left (0), right (1): a loop, one compiled _push_sensors (see fused_signals_into)
+        ring = _push_sensors(c[C_STANCE + leg * nb:C_STANCE + (leg + 1) * nb], F, l_ce, body, leg * _NL,
+                             inv_lopt_l if leg == 0 else inv_lopt_r, -1.0 if leg == 0 else 1.0, empty)
+        for i in range(nb):
+            cn[C_STANCE + leg * nb + i] = ring[i]
     # muscles
     mus = _muscle_state_step(c[C_MUS:C_MUS + 2 * _NM], w[W_STIM:W_STIM + _NM], w[_G_LMTU:_G_LMTU + _NM],
                              w[_G_VMTU:_G_VMTU + _NM], h, ic[I_SUBSTEPS])

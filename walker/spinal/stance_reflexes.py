@@ -146,7 +146,18 @@ def stance_stimulation(F_short, F_mid, F_long, l_mid, l_long, theta, omega, thet
     """``S_st = clip(basis + Σ modules, 0.01, 1)`` (MODEL_SPEC §4.2); arguments as
     :func:`stance_modules`. Returns the 11 stance stimulations of one leg."""
     m = stance_modules(F_short, F_mid, F_long, l_mid, l_long, theta, omega, theta_lat, omega_lat, S_sw_c, p)
-    return np.minimum(np.maximum(m.sum(axis=0), S_ST_MIN), S_ST_MAX)
+    # = np.minimum(np.maximum(m.sum(axis=0), S_ST_MIN), S_ST_MAX) in numba's order (rows summed from 0.0,
+    # NaN kept), as loops: the axis sum and the ufuncs cost seconds to compile
+    out = np.zeros(11)
+    for k in range(m.shape[0]):
+        for i in range(11):
+            out[i] += m[k, i]
+    for i in range(11):
+        if out[i] < S_ST_MIN:
+            out[i] = S_ST_MIN
+        if out[i] > S_ST_MAX:
+            out[i] = S_ST_MAX
+    return out
 
 
 def _leg_and_params(leg: str, params) -> tuple:
@@ -325,7 +336,8 @@ def _delayed_signals(x, backs):
         return x[1 + k * w:1 + (k + 1) * w]
 
     rs, rm, rl, rt = row(backs[0]), row(backs[1]), row(backs[2]), row(backs[3])
-    trunk = np.array([rt[2 * n], rs[2 * n + 1], rt[2 * n + 2], rs[2 * n + 3]])
+    trunk = np.empty(4)
+    trunk[0], trunk[1], trunk[2], trunk[3] = rt[2 * n], rs[2 * n + 1], rt[2 * n + 2], rs[2 * n + 3]
     return rs[:n], rm[:n], rl[:n], rm[n:2 * n], rl[n:2 * n], trunk
 
 

@@ -37,11 +37,10 @@ def _base_state_into(x, base12, R_WM, iq, iv):
     """
     a, b, c = base12[9], base12[10], base12[11]
     ca, sa, cb, sb, cc, sc = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(c), np.sin(c)
-    R_MB = np.array([
-        [cb * cc, -cb * sc, sb],
-        [ca * sc + sa * sb * cc, ca * cc - sa * sb * sc, -sa * cb],
-        [sa * sc - ca * sb * cc, sa * cc + ca * sb * sc, ca * cb],
-    ])
+    R_MB = np.empty((3, 3))  # (element-wise, not np.array of nested lists: quicker to compile)
+    R_MB[0, 0], R_MB[0, 1], R_MB[0, 2] = cb * cc, -cb * sc, sb
+    R_MB[1, 0], R_MB[1, 1], R_MB[1, 2] = ca * sc + sa * sb * cc, ca * cc - sa * sb * sc, -sa * cb
+    R_MB[2, 0], R_MB[2, 1], R_MB[2, 2] = sa * sc - ca * sb * cc, sa * cc + ca * sb * sc, ca * cb
     R = np.empty((3, 3))
     mat3_into(R_WM, R_MB, R)
     tr = R[0, 0] + R[1, 1] + R[2, 2]
@@ -58,9 +57,11 @@ def _base_state_into(x, base12, R_WM, iq, iv):
         s = np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1]) * 2
         w, qx, qy, qz = (R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s
     x[iq], x[iq + 1], x[iq + 2], x[iq + 3] = w, qx, qy, qz
-    p = mat_vec(R_WM, base12[0:3])
-    v = mat_vec(R_WM, base12[3:6])
-    om = mat_vec(R_WM, base12[6:9])
+    # 3-tuples, not slices of base12: one compiled mat_vec for tuples whatever base12's flags (numba
+    # compiles a callee once per argument type, readonly and writable arrays apart)
+    p = mat_vec(R_WM, (base12[0], base12[1], base12[2]))
+    v = mat_vec(R_WM, (base12[3], base12[4], base12[5]))
+    om = mat_vec(R_WM, (base12[6], base12[7], base12[8]))
     for i in range(3):
         x[iq + 4 + i] = p[i]
         x[iv + i] = om[i]
