@@ -74,6 +74,20 @@ def test_fused_controller_state_equals_the_block_states_after_one_second(one_sec
     np.testing.assert_allclose(w[o:o + n], u, rtol=0, atol=1e-9)
 
 
+def test_the_second_process_of_a_first_run_compiles_what_the_walk_calls(one_second):
+    """walker.fused.PARALLEL_COMPILE (compiled by a second process on a first run) holds the argument
+    types the walk's Drake callbacks give the kernels: else its work would be lost and the first run
+    compile them again."""
+    assert one_second["fused"][1].get_time() == 1.0
+    assert F.PARALLEL_COMPILE[-1][0] is F.fused_update_into
+    # the callees' types are seen when fused_signals_into was compiled in this process (not loaded from
+    # the disk cache whole): so after every kernel edit, the sources' digest being new
+    compiled_here = sum(F.fused_signals_into.stats.cache_misses.values()) > 0
+    for kernel, sig in F.PARALLEL_COMPILE:
+        if kernel is F.fused_update_into or compiled_here:
+            assert tuple(sig) in [tuple(s) for s in kernel.signatures], (kernel.py_func.__name__, kernel.signatures)
+
+
 def test_controller_is_a_scenario_choice_with_clear_errors():
     assert W.WalkScenario().controller == "fused"
     assert _scenario("block_diagram").controller == "block_diagram"

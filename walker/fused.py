@@ -65,15 +65,24 @@ plant and controller signals to 1e-9); on one machine the default 20-s walk is b
 Limits: ``force_distribution = "nnls"`` (scipy) is not compiled, use the block diagram; the
 fixed-trunk diagram is not fused; block-wise analysis (a block's ports, its own context) needs
 the block diagram, :class:`FusedWalkerDiagram` has no per-block handles. The two kernels take
-about 20 s of CPU to compile the first time (then cached, ``cache=True``): numba re-optimises
-the whole call tree of each.
+about 50 s of CPU to compile the first time with the kernels they call (then cached, ``cache=True``;
+numba re-optimises the whole call tree of each): on a first run a second process compiles
+:data:`PARALLEL_COMPILE` meanwhile (:func:`compile_in_background`; ``WALKER_PARALLEL_COMPILE=0``
+turns it off).
 """
 from __future__ import annotations
 
+import atexit
+import multiprocessing
+import os
+import subprocess
+import sys
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from numba import njit
+from numba.core import types as nbt
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, InputPort, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, LogVectorOutput, VectorLogSink
@@ -474,6 +483,84 @@ def fused_update_into(cn, t, c, w, vdot_plant, cf, ci):
 
 
 # --------------------------------------------------------------------------------------
+# the first run: half of the compilation in a second process
+# --------------------------------------------------------------------------------------
+_F1, _F1R = nbt.Array(nbt.float64, 1, "C"), nbt.Array(nbt.float64, 1, "C", readonly=True)
+_F2, _F3, _I1 = nbt.Array(nbt.float64, 2, "C"), nbt.Array(nbt.float64, 3, "C"), nbt.Array(nbt.int64, 1, "C")
+#: what a second process compiles into numba's disk cache while this one compiles :func:`fused_signals_into`:
+#: three of the kernels that function calls last (its compilation reaches them after ~20 s and then
+#: loads them from the cache), then :func:`fused_update_into` (first needed after the signals). The
+#: argument types are those the Drake callbacks pass (the output and the discrete-state buffers writable,
+#: the context's state read-only, port values copies; the same on Drake 1.51 and 1.58), the constants'
+#: slices of ``cf``/``ci``; tests/test_fused.py checks that a walk compiles exactly these.
+PARALLEL_COMPILE = (
+    (leg_inverse_dynamics, (_F1, _F1R, nbt.int64, nbt.int64, _I1, _I1, _F3, _F2, _F2, _F3, _F2, _F1, _F2, _F3, _F1)),
+    (distribute_forces, (_F1, _F2, nbt.int64)),
+    (_delayed_stimulation, (_F1R, _I1, _F1, nbt.int64, _F1)),
+    (fused_update_into, (_F1, nbt.float64, _F1R, _F1, _F1, _F1, _I1)),
+)
+_helper: subprocess.Popen | None = None
+_helper_started = False
+
+
+def compile_in_background() -> None:
+    """Start the second process of :data:`PARALLEL_COMPILE` if :func:`fused_update_into` is not in
+    numba's disk cache yet (the first run after an install or a kernel edit), at most once per
+    process; :func:`wait_for_background_compile` joins it. Not in a worker process of a pool
+    (its parent's workers compile side by side already), not on one core, not with
+    ``WALKER_PARALLEL_COMPILE=0``. Anything unexpected leaves the compilation to this process."""
+    global _helper, _helper_started
+    if _helper_started:
+        return
+    _helper_started = True
+    if (os.environ.get("WALKER_PARALLEL_COMPILE", "1") == "0" or (os.cpu_count() or 1) < 2
+            or multiprocessing.parent_process() is not None):
+        return
+    kernel, sig = PARALLEL_COMPILE[-1]
+    try:
+        if kernel._cache.load_overload(sig, kernel.targetctx) is not None:
+            return  # cached: nothing to compile
+        if type(kernel._cache).__name__ == "NullCache":
+            return  # no disk cache: a second process could not hand anything over
+    except Exception:  # numba internals moved: compile here
+        return
+    env = dict(os.environ, WALKER_PARALLEL_COMPILE="0")
+    root = str(Path(__file__).resolve().parents[1])  # this walker, whatever the child's sys.path
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    try:
+        _helper = subprocess.Popen([sys.executable, "-c", "import walker.fused as f; f._compile_listed()"], env=env,
+                                   stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    except OSError:
+        return
+    atexit.register(_stop_helper)
+
+
+def _compile_listed() -> None:
+    """The second process: compile :data:`PARALLEL_COMPILE` in order (numba saves each to the disk cache)."""
+    for kernel, sig in PARALLEL_COMPILE:
+        kernel.compile(sig)
+
+
+def wait_for_background_compile() -> None:
+    """Wait for the second process of :func:`compile_in_background` (if any): the kernels it
+    compiled are then loaded from the disk cache instead of compiled again."""
+    global _helper
+    helper, _helper = _helper, None
+    if helper is not None:
+        try:
+            helper.wait(timeout=1800)
+        except subprocess.TimeoutExpired:
+            helper.kill()
+            helper.wait()
+
+
+def _stop_helper() -> None:
+    if _helper is not None and _helper.poll() is None:
+        _helper.kill()  # this process ends before it needed the update kernel
+        _helper.wait()
+
+
+# --------------------------------------------------------------------------------------
 # the Drake system
 # --------------------------------------------------------------------------------------
 class FusedController(LeafSystem):
@@ -503,6 +590,7 @@ class FusedController(LeafSystem):
             allowed = [k for k, v in FORCE_DISTRIBUTION_METHODS.items() if v is not None]
             raise ValueError(f"force_distribution = {force_distribution!r} is not available with controller = 'fused' "
                              f"(allowed: {', '.join(allowed)}; 'nnls' runs scipy: use controller = 'block_diagram')")
+        compile_in_background()  # first run: half of the kernels compile in a second process meanwhile
         self.period = h = float(period)
         plant = body.plant
         nq, nv = plant.num_positions(), plant.num_velocities()
@@ -636,6 +724,8 @@ class FusedController(LeafSystem):
                            context.get_discrete_state(self._xd).get_value(), self._cf, self._ci)
 
     def _DoUpdate(self, context, discrete_state):
+        if _helper is not None:  # first run: the update kernel is (being) compiled by the second process
+            wait_for_background_compile()
         fused_update_into(discrete_state.get_mutable_vector(self._xd).get_mutable_value(), context.get_time(),
                           context.get_discrete_state(self._xd).get_value(), self.signals_port.Eval(context),
                           self.generalized_acceleration_port.Eval(context), self._cf, self._ci)
