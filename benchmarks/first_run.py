@@ -7,10 +7,13 @@ environment), run with this interpreter::
     python benchmarks/first_run.py --out benchmarks/results/first_run.json
     python benchmarks/first_run.py --profile   # adds a third, profiled cold run: what numba compiles
 
-The first run compiles the kernels, the second (same clone) loads them from the cache. CPU time
-is user + system of the child process (``getrusage``); on a shared machine the wall time is
-inflated by the other processes, the CPU time much less, so both are recorded with the 1-min
-load average. ``--profile`` runs the walk once more with an empty ``NUMBA_CACHE_DIR`` and numba's
+The first run compiles the kernels, the second (same clone) loads them from the cache; a third
+(``first_serial``, another fresh clone) is a first run with ``WALKER_PARALLEL_COMPILE=0``, all the
+compiling in the walk's own process. CPU time is user + system (``getrusage``), of the walk's process
+and of the second process that compiles part of the kernels meanwhile on a first run
+(:func:`walker.fused.compile_in_background`) apart: on 2 free cores the first run's wall time is about
+the walk process's CPU time. On a shared machine the wall time is inflated by the other processes,
+the CPU time much less, so both are recorded with the 1-min load average. ``--profile`` runs the walk once more with an empty ``NUMBA_CACHE_DIR`` and numba's
 ``numba:compile`` events recorded: seconds per compiled function, inclusive (with the functions
 it calls, which numba compiles first) and exclusive, wall seconds of that run.
 Target (issue 9): the first 2-s walk within 20 s of wall time.
@@ -62,6 +65,37 @@ json.dump(rec.rows, open(sys.argv[1], "w"))
 '''
 
 
+_LAUNCH = r'''
+import json, resource, runpy, sys
+out = sys.argv[1]
+sys.argv = ["walker"] + sys.argv[2:]
+try:
+    runpy.run_module("walker.cli", run_name="__main__")
+except SystemExit as e:
+    if e.code not in (None, 0):
+        raise
+own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+json.dump({"cpu_walk_process_s": round(own.ru_utime + own.ru_stime, 2),
+           "cpu_second_process_s": round(kids.ru_utime + kids.ru_stime, 2)}, open(out, "w"))
+'''
+
+
+def _walk_run(walk_args, cwd, env, scratch: Path) -> dict:
+    """:func:`_run` of ``walker <walk_args>``, with the CPU time of the walk's own process and of its
+    children (the second compiling process of a first run) apart."""
+    split = scratch / "cpu_split.json"
+    res = _run([sys.executable, "-c", _LAUNCH, str(split)] + walk_args, cwd, env)
+    res.update(json.loads(split.read_text()))
+    return res
+
+
+def _fresh_clone(dst: Path) -> Path:
+    subprocess.run(["git", "clone", "-q", str(ROOT), str(dst)], check=True)
+    stale = [p for p in dst.rglob("*") if p.suffix in (".nbi", ".nbc")]
+    assert not stale, f"a fresh clone has no numba cache: {stale[:3]}"
+    return dst
+
+
 def _run(cmd, cwd, env) -> dict:
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     load = os.getloadavg()[0]
@@ -97,21 +131,24 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=2.0)
     ap.add_argument("--profile", action="store_true", help="a third, profiled cold run (numba compile events)")
     ap.add_argument("--top", type=int, default=25, help="functions listed by --profile")
+    ap.add_argument("--no-serial", action="store_true", help="skip the first run without the second compiling process")
     ap.add_argument("--note", default=None, help="free text stored in the JSON (e.g. that the machine was shared)")
     args = ap.parse_args(argv)
 
     work = Path(tempfile.mkdtemp(prefix="walker_first_run_"))
     try:
-        clone = work / "walker"
-        subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
-        stale = [p for p in clone.rglob("*") if p.suffix in (".nbi", ".nbc")]
-        assert not stale, f"a fresh clone has no numba cache: {stale[:3]}"
-        env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
+        clone = _fresh_clone(work / "walker")
+        env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_", "WALKER_NUMBA", "WALKER_PARALLEL"))}
         env["PYTHONPATH"] = str(clone)  # the clone's walker, not an installed one
-        walk = [sys.executable, "-m", "walker.cli", "walk", "--duration", str(args.duration), "--out", str(work / "out")]
+        walk_args = ["walk", "--duration", str(args.duration), "--out", str(work / "out")]
+        walk = [sys.executable, "-m", "walker.cli"] + walk_args
         res = {"command": f"walker walk --duration {args.duration:g}", "target_wall_s": 20.0}
-        res["first"] = _run(walk, clone, env)
-        res["second"] = _run(walk, clone, env)
+        res["first"] = _walk_run(walk_args, clone, env, work)
+        res["second"] = _walk_run(walk_args, clone, env, work)
+        if not args.no_serial:
+            clone2 = _fresh_clone(work / "walker_serial")
+            res["first_serial"] = _walk_run(walk_args, clone2, dict(env, PYTHONPATH=str(clone2), WALKER_PARALLEL_COMPILE="0"),
+                                            work)
         if args.profile:
             penv = dict(env, NUMBA_CACHE_DIR=str(work / "numba_cache"))
             rows_file = work / "compile_events.json"
@@ -131,7 +168,7 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=2) + "\n")
-    print(json.dumps({k: res[k] for k in ("first", "second")}, indent=2))
+    print(json.dumps({k: res[k] for k in ("first", "second", "first_serial") if k in res}, indent=2))
     return 0
 
 
