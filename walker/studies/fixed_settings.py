@@ -137,34 +137,23 @@ def effective_setting(scn) -> FixedSetting:
     user_ex = parse_exclude(scn.distribution_exclude)
     if user_ex is not None:
         ex = user_ex
-    if scn.reflex_udot_start != "model":
-        ud = scn.reflex_udot_start
-    if scn.targets != "model":
-        tg = scn.targets
-    limits = IMPROVED["internal_model_limits"] if model == "improved" else "ignored"
-    if scn.internal_model_limits != "model":
-        limits = scn.internal_model_limits
+
+    def chosen(name, by_model):
+        """The field ``name`` where it is set, else the setting's value ``by_model``."""
+        value = getattr(scn, name)
+        return by_model if value == "model" else value
+
+    ud = chosen("reflex_udot_start", ud)
+    tg = chosen("targets", tg)
+    limits = chosen("internal_model_limits", IMPROVED["internal_model_limits"] if model == "improved" else "ignored")
     lead = IMPROVED["torque_lead_s"] if model == "improved" else 0.0
     if scn.torque_lead_s >= 0:
         lead = scn.torque_lead_s
-    ms = IMPROVED["muscle_start"] if model == "improved" else "slack"
-    if scn.muscle_start != "model":
-        ms = scn.muscle_start
-    pi = "explicit" if model == "as_built" else "implicit"
-    if scn.planner_integration != "model":
-        pi = scn.planner_integration
-    rh = AUTHORS_HOLDS["reflex_hold"] if model != "as_built" else "zoh"
-    if scn.reflex_hold != "model":
-        rh = scn.reflex_hold
-    eh = AUTHORS_HOLDS["state_estimate_hold"] if model != "as_built" else "zoh"
-    if scn.state_estimate_hold != "model":
-        eh = scn.state_estimate_hold
-    th = AUTHORS_HOLDS["torque_hold"] if model != "as_built" else "start"
-    if scn.torque_hold != "model":
-        th = scn.torque_hold
-    ah = AUTHORS_HOLDS["activation_hold"] if model != "as_built" else "start"
-    if scn.activation_hold != "model":
-        ah = scn.activation_hold
+    ms = chosen("muscle_start", IMPROVED["muscle_start"] if model == "improved" else "slack")
+    pi = chosen("planner_integration", "explicit" if model == "as_built" else "implicit")
+    rh, eh, th, ah = (chosen(name, AUTHORS_HOLDS[name] if model != "as_built" else as_built)
+                      for name, as_built in (("reflex_hold", "zoh"), ("state_estimate_hold", "zoh"),
+                                             ("torque_hold", "start"), ("activation_hold", "start")))
     return FixedSetting(model, fd, it, tuple(ex), ud, tg, float(tau), limits == "predicted", float(lead), ms, pi, rh, eh, th, ah)
 
 
