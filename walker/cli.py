@@ -157,6 +157,17 @@ def _diagram(args) -> int:
     return 0
 
 
+def _study_options(p, name: str, set_example: str) -> None:
+    """The options every study command shares, read by :func:`walker.studies.push.cli_scenario`:
+    ``--params``, ``--workers``, ``--scenario``, ``--set`` (``set_example`` in its help) and ``--out``
+    (default ``runs/<name>``)."""
+    p.add_argument("--params", default="drake", help="controller parameter set or YAML file, as for walker walk")
+    p.add_argument("--workers", type=int, default=2, help="worker processes (1 = in this process)")
+    p.add_argument("--scenario", help="YAML scenario file (see scenario.yaml in any output folder)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help=f"override a scenario field, e.g. {set_example}")
+    p.add_argument("--out", help=f"output folder (default runs/{name})")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="walker", description="Neuromuscular model of human walking (Ramadan et al. 2022) on Drake")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -199,26 +210,16 @@ def main(argv=None) -> int:
     p.add_argument("--direction", action="append", metavar="{forward,backward,medial,lateral}",
                    help="push direction (repeat; default all four)")
     p.add_argument("--onsets", type=int, help="heel strikes at which the protocol is repeated (default 4, legs alternate)")
-    p.add_argument("--params", default="drake", help="controller parameter set or YAML file, as for walker walk")
-    p.add_argument("--workers", type=int, default=2, help="worker processes (1 = in this process)")
-    p.add_argument("--scenario", help="YAML scenario file (see scenario.yaml in any output folder)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a scenario field, e.g. --set survive_s=6 --set walk.contact_solver=sap")
-    p.add_argument("--out", help="output folder (default runs/push)")
+    _study_options(p, "push", "--set survive_s=6 --set walk.contact_solver=sap")
     p.set_defaults(func=_push)
     r = sub.add_parser(
         "robustness", help="the gait's basin: long walk, perturbed starts, solvers, period, substeps, parameters, pushes",
         description="Runs every robustness check (walker/studies/robustness.py) and writes summary.json with "
                     "checks and all_passed; each finished check is appended to checks.jsonl, --resume skips them.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    r.add_argument("--params", default="drake", help="controller parameter set or YAML file, as for walker walk")
-    r.add_argument("--workers", type=int, default=2, help="worker processes (1 = in this process)")
     r.add_argument("--quick", action="store_true", help="smoke run: 2-s walks, 2 perturbations, a 2-force push at 1 onset")
     r.add_argument("--resume", action="store_true", help="continue the run in --out, skipping finished checks")
-    r.add_argument("--scenario", help="YAML scenario file (see scenario.yaml in the output folder)")
-    r.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a field, e.g. --set walk.contact_solver=sap --set push.onsets=2")
-    r.add_argument("--out", help="output folder (default runs/robustness)")
+    _study_options(r, "robustness", "--set walk.contact_solver=sap --set push.onsets=2")
     r.set_defaults(func=_robustness)
     o = sub.add_parser(
         "obstacle", help="obstacle avoidance: step over boxes of rising height and around boxes of rising width (paper Fig. 6)",
@@ -228,12 +229,7 @@ def main(argv=None) -> int:
                     "walker/studies/obstacle.py.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     o.add_argument("--strategy", action="append", metavar="{over,around}", help="repeat; default both")
-    o.add_argument("--params", default="drake", help="controller parameter set or YAML file, as for walker walk")
-    o.add_argument("--workers", type=int, default=2, help="worker processes (1 = in this process)")
-    o.add_argument("--scenario", help="YAML scenario file (see scenario.yaml in any output folder)")
-    o.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a scenario field, e.g. --set margin_m=0.03 --set step=16")
-    o.add_argument("--out", help="output folder (default runs/obstacle)")
+    _study_options(o, "obstacle", "--set margin_m=0.03 --set step=16")
     o.set_defaults(func=_obstacle)
     sp = sub.add_parser(
         "speed", help="speed control by the trunk lean: steady speed and cadence vs theta_ref, linear fit (paper Fig. 7)",
@@ -244,12 +240,7 @@ def main(argv=None) -> int:
     sp.add_argument("--lean", action="append", type=float, metavar="DEG",
                     help="trunk-lean reference [deg] (repeat; default: 13 drawn from [6, 8.5] with the scenario's seed)")
     sp.add_argument("--duration", type=float, help="simulated seconds per run (default 40)")
-    sp.add_argument("--params", default="drake", help="controller parameter set or YAML file, as for walker walk")
-    sp.add_argument("--workers", type=int, default=2, help="worker processes (1 = in this process)")
-    sp.add_argument("--scenario", help="YAML scenario file (see scenario.yaml in any output folder)")
-    sp.add_argument("--set", action="append", metavar="KEY=VALUE",
-                    help="override a scenario field, e.g. --set seed=3 --set settle_s=8 --set walk.contact_solver=sap")
-    sp.add_argument("--out", help="output folder (default runs/speed)")
+    _study_options(sp, "speed", "--set seed=3 --set settle_s=8 --set walk.contact_solver=sap")
     sp.set_defaults(func=_speed)
     tu = sub.add_parser(
         "turn", help="direction control by a hip-roll offset outside a heading band: paths and headings (paper Fig. 8)",
@@ -261,12 +252,7 @@ def main(argv=None) -> int:
     tu.add_argument("--target", action="append", type=float, metavar="DEG",
                     help="desired heading [deg], positive = left (repeat; default 0 15 30 45)")
     tu.add_argument("--duration", type=float, help="simulated seconds per run (default 100)")
-    tu.add_argument("--params", default="drake", help="controller parameter set or YAML file, as for walker walk")
-    tu.add_argument("--workers", type=int, default=2, help="worker processes (1 = in this process)")
-    tu.add_argument("--scenario", help="YAML scenario file (see scenario.yaml in any output folder)")
-    tu.add_argument("--set", action="append", metavar="KEY=VALUE",
-                    help="override a scenario field, e.g. --set walk.heading_offset_rad=0.05 --set walk.heading_band_deg=3")
-    tu.add_argument("--out", help="output folder (default runs/turn)")
+    _study_options(tu, "turn", "--set walk.heading_offset_rad=0.05 --set walk.heading_band_deg=3")
     tu.set_defaults(func=_turn)
     args = ap.parse_args(argv)
     return args.func(args)
